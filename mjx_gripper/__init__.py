@@ -1,0 +1,1 @@
+"""mjx_gripper: evolve gripper morphologies with a genetic algorithm on MuJoCo MJX."""

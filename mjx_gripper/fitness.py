@@ -1,0 +1,77 @@
+"""The thesis's fitness (SPEC 'Fitness', thesis eq. 2/3) and the per-sample outcome record.
+
+Accumulated every physics step from the start of Close. With I the object's height when it
+appeared, J the current height and P the previous one, all in centimetres as in the thesis:
+
+- a step where the object's centre is farther from the palm axis, horizontally, than the palm
+  radius scores 0 (kicked away), bonus included;
+- otherwise it scores J - I if the object moved up (J > P), J - P (< 0) if it fell (J < P),
+  0 if it did not move;
+- plus 0.1 when the object does not touch the ground.
+
+The functions here take an array module `xp` (numpy or jax.numpy) so that the MJX rollout and the
+MuJoCo C backend share one definition.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+
+CM = 100.0  # metres -> centimetres
+
+
+class Outcome(NamedTuple):
+    """Per-sample measurements of one rollout; every field float32/bool[..., P, S]."""
+
+    fitness: Any  # thesis eq. 3 summed over the steps of Close and Lift
+    max_height: Any  # m, highest object centre height gain over its start
+    final_height: Any  # m, object centre height gain at the end
+    touched: Any  # bool, a block touched the object at some control step
+    touch_time: Any  # s, time of the first block-object contact; -1 if none
+    lift_time: Any  # s, when the slide started to lift; -1 if never
+    ground_contact_end: Any  # bool, the object touches the ground at the end
+    final_distance: Any  # m, horizontal distance of the object's centre from the palm axis
+    unstable: Any  # bool, NaN or runaway state: the simulation blew up
+
+
+def step_fitness(xp, height, prev_height, init_height, distance, on_ground, palm_radius,
+                 bonus: float):
+    """Thesis eq. 3 for one step; heights in metres (converted to cm here), arrays broadcast."""
+    j, p, i = height * CM, prev_height * CM, init_height * CM
+    moved = xp.where(j > p, j - i, xp.where(j < p, j - p, 0.0))
+    term = moved + xp.where(on_ground, 0.0, bonus)
+    return xp.where(distance > palm_radius, 0.0, term)
+
+
+def sequence_fitness(heights, distances, on_ground, palm_radius: float, bonus: float) -> float:
+    """Fitness of a recorded height sequence (numpy; heights[0] is I and the first P)."""
+    heights = np.asarray(heights, np.float64)
+    prev = np.concatenate([heights[:1], heights[:-1]])
+    terms = step_fitness(np, heights, prev, heights[0], np.asarray(distances),
+                         np.asarray(on_ground, bool), palm_radius, bonus)
+    return float(np.sum(terms))
+
+
+def lowest_point(xp, shape: str, z, rot_zz, half_sizes):
+    """Height of the object's lowest point from its centre height and orientation.
+
+    Args:
+      shape: object shape (static).
+      z: centre height, m.
+      rot_zz: the world-z components of the object's local axes, [..., 3] (row 2 of its
+        rotation matrix).
+      half_sizes: [..., 3] the object's half extents: sphere (r, -, -), capsule/cylinder
+        (r, half length, -), box (hx, hy, hz).
+    """
+    if shape == "sphere":
+        return z - half_sizes[..., 0]
+    if shape == "box":
+        return z - xp.sum(xp.abs(rot_zz) * half_sizes, axis=-1)
+    c = xp.abs(rot_zz[..., 2])  # |cos| of the long axis against vertical
+    r, h = half_sizes[..., 0], half_sizes[..., 1]
+    if shape == "capsule":
+        return z - h * c - r
+    # cylinder: rim point
+    return z - h * c - r * xp.sqrt(xp.maximum(1.0 - c * c, 0.0))

@@ -1,0 +1,159 @@
+"""The MJX rollout: one jit/vmap call simulates every (hand, sample) world (SPEC 'time').
+
+A *world* is one hand in one sample. `make_rollout` returns a pure function of flat world arrays
+([W, ...]); `evaluation.py` lays P hands x S samples (x seeds) out as W = P x S worlds. Each world
+gets its own model (the superset with its genome and object scale applied, `model.py`) through
+vmap over batched model fields, so the whole population compiles once per W.
+
+Inside a world: an outer `lax.scan` over control periods takes the script's decision
+(`controller.py`), then an inner `lax.scan` runs `control_substeps` physics steps and accumulates
+the thesis fitness every step (`fitness.py`). No Python control flow depends on traced values.
+A world whose state goes non-finite or runs away is flagged `unstable`, reset to its start so the
+solver stays cheap, and scored `fitness.unstable_fitness`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from mujoco import mjx
+
+from . import controller as ctl
+from .config import Config
+from .fitness import Outcome, lowest_point, step_fitness
+from .model import apply_genome, batch_in_axes
+from .scene import SceneIndex
+from .types import MAX_DEPTH, N_SLOTS
+
+MAX_SPEED = 1e3  # rad/s or m/s: a state moving faster than this has blown up
+
+
+class Carry(NamedTuple):
+    data: mjx.Data
+    script: ctl.ScriptState
+    fitness: jax.Array  # float32, thesis eq. 3 so far
+    init_h: jax.Array  # float32, m, object height when it appeared
+    prev_h: jax.Array  # float32, m
+    max_h: jax.Array  # float32, m
+    unstable: jax.Array  # bool
+
+
+def initial_qpos(m, cfg: Config, idx: SceneIndex) -> np.ndarray:
+    """Start configuration: palm hinges at their open limit, deeper hinges straight, the slide
+    at 0, the object parked (its compiled position)."""
+    q = np.array(m.qpos0, copy=True)
+    q[idx.block_qpos[:, 0]] = np.deg2rad(cfg.world.palm_joint_range[0])
+    return q
+
+
+def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarray):
+    """Returns rollout(active, length, height, angle, offset, scale) -> Outcome, batched on W.
+
+    Args of the returned function (W worlds): active bool[W, 5, 3]; length, height
+    float32[W, 5, 3] m; angle float32[W] rad; offset float32[W, 2] m; scale float32[W].
+    """
+    c, w, f = cfg.controller, cfg.world, cfg.fitness
+    n_sub = c.control_substeps
+    n_ctrl = w.num_steps // n_sub
+    dt_ctrl = n_sub * w.timestep
+    oq, od = idx.object_qpos, idx.object_dof
+    half0 = jnp.asarray(idx.half_sizes, jnp.float32)
+    geom_block = np.full(m.ngeom, -1, np.int32)
+    geom_block[idx.block_geom.reshape(-1)] = np.arange(N_SLOTS * MAX_DEPTH)
+    geom_block = jnp.asarray(geom_block)
+    block_act = np.asarray(idx.block_actuator.reshape(-1))
+    palm_qpos = np.asarray(idx.block_qpos[:, 0])
+
+    def one_world(model, active, angle, offset, scale):
+        half = half0 * scale
+        pose = ctl.object_pose(jnp, idx.shape, angle, offset, half)
+        slide0 = ctl.slide_start(jnp, idx.shape, angle, half, idx.palm_height, idx.gap)
+        q0 = jnp.asarray(qpos_init, jnp.float32).at[idx.slide_qpos].set(slide0)
+        d0 = mjx.make_data(model).replace(qpos=q0)
+        d0 = mjx.forward(model, d0)
+        flat_active = active.reshape(-1)
+
+        def touching(d):
+            con = d._impl.contact
+            g1, g2 = con.geom[:, 0], con.geom[:, 1]
+            blk = jnp.where(g1 == idx.object_geom, geom_block[g2],
+                            jnp.where(g2 == idx.object_geom, geom_block[g1], -1))
+            hit = (blk >= 0) & (con.dist < 0) & flat_active[jnp.maximum(blk, 0)]
+            return jnp.any(hit)
+
+        def measure(d):
+            q = d.qpos
+            z = q[oq + 2]
+            low = lowest_point(jnp, idx.shape, z, ctl.quat_zrow(jnp, q[oq + 3:oq + 7]), half)
+            return z, jnp.linalg.norm(q[oq:oq + 2]), low <= f.ground_tolerance
+
+        def substep(carry: Carry, _):
+            d = mjx.step(model, carry.data)
+            z, dist, on_ground = measure(d)
+            live = carry.script.phase == ctl.CLOSE
+            term = step_fitness(jnp, z, carry.prev_h, carry.init_h, dist, on_ground,
+                                w.palm_radius, f.ground_free_bonus)
+            carry = carry._replace(
+                data=d,
+                fitness=carry.fitness + jnp.where(live, term, 0.0),
+                prev_h=jnp.where(live, z, carry.prev_h),
+                max_h=jnp.where(live, jnp.maximum(carry.max_h, z), carry.max_h),
+            )
+            return carry, None
+
+        def period(carry: Carry, k):
+            d = carry.data
+            t = k * dt_ctrl
+            bad = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
+                    & (jnp.max(jnp.abs(d.qvel)) < MAX_SPEED))
+            unstable = carry.unstable | bad
+            d = jax.tree_util.tree_map(lambda a, b: jnp.where(unstable, a, b), d0, d)
+            script, joint_target, slide_target, appear = ctl.script_step(
+                jnp, carry.script, t, d.qpos[palm_qpos], active[:, 0], touching(d), slide0, cfg)
+            qpos = jnp.where(appear, d.qpos.at[oq:oq + 7].set(pose), d.qpos)
+            qvel = jnp.where(appear, d.qvel.at[od:od + 6].set(0.0), d.qvel)
+            ctrl = d.ctrl.at[block_act].set(joint_target).at[idx.slide_actuator].set(
+                slide_target)
+            d = d.replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
+            carry = carry._replace(
+                data=d, script=script, unstable=unstable,
+                init_h=jnp.where(appear, pose[2], carry.init_h),
+                prev_h=jnp.where(appear, pose[2], carry.prev_h),
+                max_h=jnp.where(appear, pose[2], carry.max_h),
+            )
+            carry, _ = jax.lax.scan(substep, carry, None, length=n_sub)
+            return carry, None
+
+        zero = jnp.zeros((), jnp.float32)
+        carry = Carry(d0, ctl.initial_state(jnp), zero, zero, zero, zero,
+                      jnp.zeros((), bool))
+        carry, _ = jax.lax.scan(period, carry, jnp.arange(n_ctrl))
+        d = carry.data
+        z, dist, on_ground = measure(d)
+        unstable = carry.unstable | ~(jnp.all(jnp.isfinite(d.qpos))
+                                      & jnp.all(jnp.isfinite(d.qvel)))
+        s = carry.script
+        appeared = s.phase == ctl.CLOSE
+        return Outcome(
+            fitness=jnp.where(unstable, f.unstable_fitness, carry.fitness),
+            max_height=jnp.where(appeared, carry.max_h - carry.init_h, 0.0),
+            final_height=jnp.where(appeared, z - carry.init_h, 0.0),
+            touched=s.t_touch >= 0,
+            touch_time=s.t_touch,
+            lift_time=s.t_lift,
+            ground_contact_end=on_ground,
+            final_distance=dist,
+            unstable=unstable,
+        )
+
+    def rollout(active, length, height, angle, offset, scale):
+        axes = batch_in_axes(m)
+        models = jax.vmap(lambda a, ln, h, s: apply_genome(m, a, ln, h, s, cfg, idx),
+                          out_axes=axes)(active, length, height, scale)
+        return jax.vmap(one_world, in_axes=(axes, 0, 0, 0, 0))(
+            models, active, angle, offset, scale)
+
+    return rollout

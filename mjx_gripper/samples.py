@@ -1,0 +1,62 @@
+"""Object poses a hand is tested in (SPEC 'samples', 'Judging an evolved hand').
+
+A sample is one placement of the object: a rotation about the world x axis (0 deg = long axis
+vertical), a horizontal offset from the palm axis, and a size scale relative to the configured
+size. Every hand of a population sees the same samples (common random numbers), so ranks reflect
+the genome, not luck. Samples carry no randomness themselves: noise is drawn once, here, from an
+explicit key.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .config import Config
+
+
+class Samples(NamedTuple):
+    """S object placements; numpy or jax arrays."""
+
+    angle: np.ndarray  # float32[S], rad, rotation about world x
+    offset: np.ndarray  # float32[S, 2], m, horizontal (x, y) offset of the object's centre
+    scale: np.ndarray  # float32[S], size relative to cfg.object.size (1 = as configured)
+
+    @property
+    def num_samples(self) -> int:
+        return int(np.shape(self.angle)[0])
+
+
+def training_samples(cfg: Config) -> Samples:
+    """The thesis's training samples: the configured angles, no noise; the sphere has one."""
+    angles = cfg.object.angles[:1] if cfg.object.shape == "sphere" else cfg.object.angles
+    return make_samples(np.deg2rad(np.asarray(angles, np.float32)))
+
+
+def make_samples(angle, offset=None, scale=None) -> Samples:
+    """Builds Samples from angles (rad) with zero offset and unit scale by default."""
+    angle = np.asarray(angle, np.float32).reshape(-1)
+    n = angle.shape[0]
+    offset = np.zeros((n, 2), np.float32) if offset is None else np.asarray(offset, np.float32)
+    scale = np.ones((n,), np.float32) if scale is None else np.asarray(scale, np.float32)
+    return Samples(angle, offset.reshape(n, 2), scale.reshape(n))
+
+
+def with_noise(samples: Samples, rng: np.random.Generator, max_angle_deg: float = 1.0,
+               max_offset: float = 0.001, rotate: bool = True) -> Samples:
+    """Adds the thesis's trial noise: rotation U(0, 1 deg) about x, offset U(0, 1 mm).
+
+    The offset's direction is uniform in the horizontal plane (ours: the thesis gives only the
+    magnitude).
+    """
+    n = samples.num_samples
+    d_angle = np.deg2rad(rng.uniform(0.0, max_angle_deg, n)) if rotate else np.zeros(n)
+    r = rng.uniform(0.0, max_offset, n)
+    phi = rng.uniform(0.0, 2 * np.pi, n)
+    offset = np.stack([r * np.cos(phi), r * np.sin(phi)], -1)
+    return Samples(
+        (samples.angle + d_angle).astype(np.float32),
+        (samples.offset + offset).astype(np.float32),
+        samples.scale,
+    )

@@ -1,0 +1,335 @@
+"""The superset scene (SPEC 'The world'), built with MuJoCo's model-editing API (`mujoco.MjSpec`).
+
+One model holds everything any hand can be: ground, a static support, the palm on a vertical
+slide, all 5 slots x 3 depths = 15 hinged box blocks, and the object of one shape. A genome is
+applied later by setting batchable model fields (`model.py`); nothing here depends on a genome.
+
+Axes and signs (see `types.py`): z up, ground z = 0, palm axis x = y = 0. Slot s's frame is the
+world frame turned by 72 deg x s about z, so its local x points radially outward; hinges turn
+about local +y, positive = inward (closing). At hinge angle 0 a block hangs straight down: it
+spans local z in [-length, 0] and local x in [-height, 0] (inside the palm rim), width along y.
+A deeper block hinges at the end of its parent.
+
+Collisions: every geom has contype = conaffinity = 0 and MuJoCo tests only the explicit `<pair>`s
+listed in `SceneIndex` (object-ground, object-palm, object-block, block-ground; finger-finger
+only if configured), so MJX's fixed contact count stays small (docs/physics.md).
+
+The cylinder object is a convex 24-gon prism mesh: MJX's JAX backend has no cylinder-box
+collision (NOTES-MJX.md). The palm's collision proxy is a 12-gon prism mesh for the same reason;
+its visual is a true cylinder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import mujoco
+import numpy as np
+
+from .config import Config
+from .types import MAX_DEPTH, N_SLOTS
+
+PARK_XY = (3.0, 0.0)  # m, where the object waits (on the ground, far away) until it appears
+MESH_SIDES_CYLINDER = 24
+MESH_SIDES_PALM = 12
+
+# Large object dimensions, m (ours: can-like; SPEC 'object sizes').
+LARGE = {
+    "sphere": {"radius": 0.05},
+    "capsule": {"radius": 0.033, "length": 0.122},  # total length, caps included
+    "cylinder": {"radius": 0.033, "length": 0.122},
+    "box": {"x": 0.066, "y": 0.044, "z": 0.122},  # z = long axis (vertical at 0 deg)
+}
+SIZE_FACTOR = {"large": 1.0, "medium": 0.75, "small": 0.5}
+
+
+def object_half_sizes(shape: str, size: str, scale: float = 1.0) -> np.ndarray:
+    """Half extents used by `fitness.lowest_point`: sphere (r,0,0), capsule/cylinder (r, half
+    length of the straight part or of the whole cylinder, 0), box (hx, hy, hz); m."""
+    k = SIZE_FACTOR[size] * scale
+    d = LARGE[shape]
+    if shape == "sphere":
+        return np.array([d["radius"] * k, 0.0, 0.0])
+    if shape == "capsule":
+        r = d["radius"] * k
+        return np.array([r, d["length"] * k / 2 - r, 0.0])
+    if shape == "cylinder":
+        return np.array([d["radius"] * k, d["length"] * k / 2, 0.0])
+    return np.array([d["x"] * k / 2, d["y"] * k / 2, d["z"] * k / 2])
+
+
+def object_width(shape: str, size: str, scale: float = 1.0) -> float:
+    """The object's grasp width, m: its diameter (sphere, capsule, cylinder) or the box's x side
+    (6.6 cm at large, the can's diameter)."""
+    h = object_half_sizes(shape, size, scale)
+    return float(2 * h[0])
+
+
+def object_top(xp, shape: str, half_sizes, angle):
+    """Height of the object's highest point when its lowest point is on the ground, m.
+
+    The shapes are centrally symmetric, so the top is twice the centre height; xp is numpy or
+    jax.numpy (angle [...], half_sizes [..., 3])."""
+    from .fitness import lowest_point
+
+    s, c = xp.sin(angle), xp.cos(angle)
+    rot_zz = xp.stack([xp.zeros_like(s), s, c], -1)
+    return -2.0 * lowest_point(xp, shape, xp.zeros_like(s), rot_zz, half_sizes)
+
+
+def palm_gap(cfg: Config) -> float:
+    """Gap between the palm's underside and the object's top at the start, m (ours).
+
+    The rule (docs/physics.md): gap = max(gap_min, gap_factor x object width), the same in
+    every sample: the palm starts that far above the top of the object *in its sample pose*.
+    With gap_factor 1.6, a large sphere is reachable only by three-block fingers, a medium one
+    best by mixed two- and three-block fingers and a small one by shorter fingers, the
+    morphologies the thesis evolved (15, 12 and 8 blocks).
+    """
+    width = object_width(cfg.object.shape, cfg.object.size)
+    return max(cfg.world.gap_min, cfg.world.gap_factor * width)
+
+
+def palm_start_height(cfg: Config) -> float:
+    """Reference height of the palm's underside (slide at 0): gap above the object's tallest
+    pose (upright); a sample whose top is lower starts the slide lower by the difference."""
+    h = object_half_sizes(cfg.object.shape, cfg.object.size)
+    return float(object_top(np, cfg.object.shape, h, np.float64(0.0))) + palm_gap(cfg)
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneIndex:
+    """Static indices into the superset model (numpy ints; -1 where absent)."""
+
+    shape: str
+    palm_body: int
+    palm_geom: int  # collision proxy
+    slide_qpos: int
+    slide_dof: int
+    slide_actuator: int
+    object_body: int
+    object_geom: int
+    object_qpos: int  # 7 entries: xyz + quaternion
+    object_dof: int  # 6 entries
+    block_body: np.ndarray  # int[5, 3]
+    block_geom: np.ndarray  # int[5, 3]
+    block_qpos: np.ndarray  # int[5, 3]
+    block_dof: np.ndarray  # int[5, 3]
+    block_actuator: np.ndarray  # int[5, 3]
+    slot_pos: np.ndarray  # float[5, 3], m, depth-0 hinge positions in the palm frame
+    pair_object_ground: int
+    pair_object_palm: int
+    pair_object_block: np.ndarray  # int[5, 3]
+    pair_block_ground: np.ndarray  # int[5, 3], -1 if block-ground contacts are off
+    palm_height: float  # m, palm underside with the slide at 0 (upright object)
+    gap: float  # m, palm underside above the object top at the start
+    half_sizes: np.ndarray  # float[3], object half extents at scale 1 (fitness.lowest_point)
+
+
+def _prism(sides: int, radius: float, half_height: float) -> np.ndarray:
+    a = 2 * np.pi * (np.arange(sides) + 0.5) / sides
+    ring = np.stack([radius * np.cos(a), radius * np.sin(a)], -1)
+    top = np.concatenate([ring, np.full((sides, 1), half_height)], -1)
+    bot = np.concatenate([ring, np.full((sides, 1), -half_height)], -1)
+    return np.concatenate([top, bot]).astype(np.float64)
+
+
+def _slot_quat(s: int) -> np.ndarray:
+    phi = 2 * np.pi * s / N_SLOTS
+    return np.array([np.cos(phi / 2), 0.0, 0.0, np.sin(phi / 2)])
+
+
+def _add_object(spec: mujoco.MjSpec, cfg: Config, z0: float) -> mujoco.MjsBody:
+    shape, size = cfg.object.shape, cfg.object.size
+    h = object_half_sizes(shape, size)
+    body = spec.worldbody.add_body(name="object", pos=[PARK_XY[0], PARK_XY[1], z0])
+    body.add_freejoint(name="object")
+    kw = dict(name="object", mass=cfg.world.object_mass, contype=0, conaffinity=0,
+              rgba=[0.85, 0.35, 0.2, 1])
+    if shape == "sphere":
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[h[0], 0, 0], **kw)
+    elif shape == "capsule":
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[h[0], h[1], 0], **kw)
+    elif shape == "box":
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=list(h), **kw)
+    else:
+        spec.add_mesh(name="cylinder", uservert=_prism(MESH_SIDES_CYLINDER, h[0], h[1]).ravel())
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname="cylinder", **kw)
+    return body
+
+
+def build_spec(cfg: Config, hand=None) -> mujoco.MjSpec:
+    """The scene as an MjSpec.
+
+    Args:
+      hand: None for the superset (all 15 blocks, at their largest size; a genome is applied
+        later through model fields), or (active, length, height) arrays [5, 3] for a model that
+        holds only the active blocks at the genome's sizes: the reference against which the
+        superset's inert blocks are tested, and the standalone MJCF of an evolved hand.
+    """
+    w, p, c = cfg.world, cfg.physics, cfg.controller
+    spec = mujoco.MjSpec()
+    spec.modelname = f"mjx_gripper_{cfg.object.shape}_{cfg.object.size}"
+    spec.compiler.degree = False
+    opt = spec.option
+    opt.timestep = w.timestep
+    opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    opt.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if p.cone == "elliptic"
+                else mujoco.mjtCone.mjCONE_PYRAMIDAL)
+    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON if p.solver == "Newton" else mujoco.mjtSolver.mjSOL_CG
+    opt.iterations = p.iterations
+    opt.ls_iterations = p.ls_iterations
+    opt.impratio = p.impratio
+    # Euler damping is implicit under implicitfast; no energy or warmstart tricks needed.
+    spec.visual.global_.offwidth = 640
+    spec.visual.global_.offheight = 480
+
+    wb = spec.worldbody
+    wb.add_light(pos=[0, -0.6, 1.0], dir=[0, 0.5, -1], diffuse=[0.8, 0.8, 0.8])
+    wb.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[5, 5, 0.05],
+                contype=0, conaffinity=0, rgba=[0.55, 0.6, 0.65, 1])
+
+    palm_h = palm_start_height(cfg)
+    half_t = w.palm_thickness / 2
+    top = palm_h + 2 * half_t + 0.3
+    wb.add_geom(name="support", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0, 0, top + 0.01],
+                size=[0.02, 0.02, 0.01], contype=0, conaffinity=0, rgba=[0.3, 0.3, 0.3, 1])
+    palm = wb.add_body(name="palm", pos=[0, 0, palm_h + half_t])
+    palm.add_joint(name="slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1],
+                   range=[-1.0, 1.0], damping=0.0)
+    palm.add_geom(name="palm_visual", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                  size=[w.palm_radius, half_t, 0], mass=w.palm_mass, contype=0, conaffinity=0,
+                  group=1, rgba=[0.2, 0.4, 0.8, 1])
+    spec.add_mesh(name="palm", uservert=_prism(MESH_SIDES_PALM, w.palm_radius, half_t).ravel())
+    palm.add_geom(name="palm", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="palm", mass=0,
+                  contype=0, conaffinity=0, group=3, rgba=[0.2, 0.4, 0.8, 0.0])
+
+    lo_p, hi_p = np.deg2rad(w.palm_joint_range)
+    lo_b, hi_b = np.deg2rad(w.block_joint_range)
+    hmax, lmax, half_w = w.height_max / 2, w.length_max / 2, w.block_width / 2
+    present = np.ones((N_SLOTS, MAX_DEPTH), bool)
+    if hand is not None:
+        present = np.asarray(hand[0], bool)
+        sizes_l, sizes_h = np.asarray(hand[1], float), np.asarray(hand[2], float)
+    for s in range(N_SLOTS):
+        phi = 2 * np.pi * s / N_SLOTS
+        parent = palm
+        pos = [w.palm_radius * np.cos(phi), w.palm_radius * np.sin(phi), -half_t]
+        quat = _slot_quat(s)
+        for d in range(MAX_DEPTH):
+            if not present[s, d]:
+                break
+            if hand is not None:
+                hmax, lmax = sizes_h[s, d] / 2, sizes_l[s, d] / 2
+            body = parent.add_body(name=f"block_{s}_{d}", pos=pos, quat=quat)
+            lo, hi = (lo_p, hi_p) if d == 0 else (lo_b, hi_b)
+            body.add_joint(name=f"hinge_{s}_{d}", type=mujoco.mjtJoint.mjJNT_HINGE,
+                           axis=[0, 1, 0], range=[lo, hi], damping=p.joint_damping,
+                           armature=p.armature)
+            body.add_geom(name=f"block_{s}_{d}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                          pos=[-hmax, 0, -lmax], size=[hmax, half_w, lmax], mass=w.block_mass,
+                          contype=0, conaffinity=0, rgba=[0.9, 0.75, 0.3, 1])
+            act = spec.add_actuator(name=f"servo_{s}_{d}", target=f"hinge_{s}_{d}",
+                                    trntype=mujoco.mjtTrn.mjTRN_JOINT)
+            act.set_to_velocity(kv=p.servo_kv)
+            act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            t = w.torque / (d + 1)
+            act.forcerange = [-t, t]
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+            parent, pos, quat = body, [0, 0, -2 * lmax], [1, 0, 0, 0]
+
+    act = spec.add_actuator(name="lift", target="slide", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    act.set_to_position(kp=c.slide_kp, kv=c.slide_kv)
+    act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+
+    z_obj = -_lowest_offset(cfg)
+    _add_object(spec, cfg, z_obj)
+
+    def pair(name, g1, g2):
+        spec.add_pair(name=name, geomname1=g1, geomname2=g2, condim=p.condim,
+                      friction=[p.friction, p.friction, p.torsional_friction,
+                                p.rolling_friction, p.rolling_friction],
+                      solref=list(p.solref), solimp=list(p.solimp))
+
+    pair("object_ground", "object", "ground")
+    pair("object_palm", "object", "palm")
+    blocks = [(s, d) for s in range(N_SLOTS) for d in range(MAX_DEPTH) if present[s, d]]
+    for s, d in blocks:
+        pair(f"object_block_{s}_{d}", "object", f"block_{s}_{d}")
+    if p.block_ground_contacts:
+        for s, d in blocks:
+            pair(f"block_ground_{s}_{d}", f"block_{s}_{d}", "ground")
+    if p.finger_finger_contacts:
+        for s, d1 in blocks:
+            t = (s + 1) % N_SLOTS  # neighbouring fingers only
+            for d2 in range(MAX_DEPTH):
+                if present[t, d2]:
+                    pair(f"finger_{s}_{d1}_{t}_{d2}", f"block_{s}_{d1}", f"block_{t}_{d2}")
+    return spec
+
+
+def _lowest_offset(cfg: Config) -> float:
+    """Lowest point of the upright object relative to its centre (negative), m."""
+    from .fitness import lowest_point
+
+    h = object_half_sizes(cfg.object.shape, cfg.object.size)
+    return float(lowest_point(np, cfg.object.shape, 0.0, np.array([0.0, 0.0, 1.0]), h))
+
+
+@functools.lru_cache(maxsize=16)
+def build_model(cfg: Config) -> tuple[mujoco.MjModel, SceneIndex]:
+    """Compiles the superset scene; returns the MjModel and its static indices (cached)."""
+    m = build_spec(cfg).compile()
+    return m, _index(m, cfg)
+
+
+def build_hand_model(cfg: Config, active, length, height) -> tuple[mujoco.MjModel, SceneIndex]:
+    """A model holding only the hand's active blocks (no parked ones); indices of absent
+    blocks are -1."""
+    m = build_spec(cfg, (active, length, height)).compile()
+    return m, _index(m, cfg)
+
+
+def _index(m: mujoco.MjModel, cfg: Config) -> SceneIndex:
+    def mid(kind, name):
+        return mujoco.mj_name2id(m, kind, name)
+
+    obj = mujoco.mjtObj
+    blocks = np.array([[f"{s}_{d}" for d in range(MAX_DEPTH)] for s in range(N_SLOTS)])
+    per_block = np.vectorize(lambda kind, prefix, sd: mid(kind, f"{prefix}{sd}"), otypes=[int])
+    jnt = per_block(obj.mjOBJ_JOINT, "hinge_", blocks)
+    jnt_ok = jnt >= 0
+    slide = mid(obj.mjOBJ_JOINT, "slide")
+    objbody = mid(obj.mjOBJ_BODY, "object")
+    objjnt = m.body_jntadr[objbody]
+    pairs = {mujoco.mj_id2name(m, obj.mjOBJ_PAIR, i): i for i in range(m.npair)}
+    half_t = cfg.world.palm_thickness / 2
+    slot_pos = np.array([[cfg.world.palm_radius * np.cos(2 * np.pi * s / N_SLOTS),
+                          cfg.world.palm_radius * np.sin(2 * np.pi * s / N_SLOTS), -half_t]
+                         for s in range(N_SLOTS)])
+    return SceneIndex(
+        shape=cfg.object.shape,
+        palm_body=mid(obj.mjOBJ_BODY, "palm"),
+        palm_geom=mid(obj.mjOBJ_GEOM, "palm"),
+        slide_qpos=int(m.jnt_qposadr[slide]),
+        slide_dof=int(m.jnt_dofadr[slide]),
+        slide_actuator=mid(obj.mjOBJ_ACTUATOR, "lift"),
+        object_body=objbody,
+        object_geom=mid(obj.mjOBJ_GEOM, "object"),
+        object_qpos=int(m.jnt_qposadr[objjnt]),
+        object_dof=int(m.jnt_dofadr[objjnt]),
+        block_body=per_block(obj.mjOBJ_BODY, "block_", blocks),
+        block_geom=per_block(obj.mjOBJ_GEOM, "block_", blocks),
+        block_qpos=np.where(jnt_ok, m.jnt_qposadr[jnt], -1),
+        block_dof=np.where(jnt_ok, m.jnt_dofadr[jnt], -1),
+        block_actuator=per_block(obj.mjOBJ_ACTUATOR, "servo_", blocks),
+        slot_pos=slot_pos,
+        pair_object_ground=pairs["object_ground"],
+        pair_object_palm=pairs["object_palm"],
+        pair_object_block=np.vectorize(lambda sd: pairs.get(f"object_block_{sd}", -1))(blocks),
+        pair_block_ground=np.vectorize(lambda sd: pairs.get(f"block_ground_{sd}", -1))(blocks),
+        palm_height=palm_start_height(cfg),
+        gap=palm_gap(cfg),
+        half_sizes=object_half_sizes(cfg.object.shape, cfg.object.size),
+    )

@@ -1,0 +1,20 @@
+"""Shared constants and type aliases.
+
+Axes (world frame): z is up, the ground is the plane z = 0, the palm axis is the vertical line
+x = y = 0. Slot s sits on the palm rim at azimuth 72 deg x s; its depth-0 block hinges there, on a
+horizontal axis tangent to the rim. Joint sign: a hinge angle > 0 turns the finger inward (closing,
+towards the palm axis), < 0 outward (opening). At angle 0 a finger hangs straight down.
+A *sample* is one object pose (a rotation about world x) that every hand is tested in.
+"""
+
+from typing import Any
+
+import jax
+
+N_SLOTS = 5  # attachment points on the palm rim, 72 deg apart
+MAX_DEPTH = 3  # blocks per finger at most
+N_BLOCKS = N_SLOTS * MAX_DEPTH
+
+Key = jax.Array  # a jax.random key
+Fitness = jax.Array  # float32[...]; higher is better
+Metrics = dict[str, Any]
