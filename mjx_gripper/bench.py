@@ -1,0 +1,186 @@
+"""`make bench`: rollout speed on the default JAX device against the MuJoCo C peer.
+
+Measures, for one object: the MJX rollout's compile time (`lower().compile()`, timed apart from
+the run) and its run time per batch size W (worlds = hands x samples), from one population
+(400 = 100 hands x 4 samples) up to what fills the device; env-steps/s (W x steps / run
+seconds) and hand-evaluations/s (worlds / s); seconds per generation of 100 x 4 at the full
+4000 steps; peak device memory; and the peer, classic MuJoCo C (`mujoco.rollout`, one thread per
+core) running the same hands for the same steps, with the ratio. Results go to
+`benchmarks/results/<device>-<date>.json` and a table is printed.
+
+The hands are random genomes with a uniform number of blocks per finger (0 to 3), so the
+benchmark sees realistic contact loads, not generation 0's three-block hands only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .config import Config
+
+RESULTS_DIR = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
+
+
+def bench_hands(cfg: Config, n: int, seed: int = 0):
+    """n random hands (active, length, height), each finger 0..3 blocks, sizes in bounds."""
+    rng = np.random.default_rng(seed)
+    w = cfg.world
+    depth = rng.integers(0, 4, (n, 5))
+    active = np.arange(3)[None, None, :] < depth[:, :, None]
+    length = np.where(active, rng.uniform(w.length_min, w.length_max, (n, 5, 3)), 0.0)
+    height = np.where(active, rng.uniform(w.height_min, w.height_max, (n, 5, 3)), 0.0)
+    return active, length.astype(np.float32), height.astype(np.float32)
+
+
+def bench_worlds(cfg: Config, n: int, seed: int = 0):
+    """Flat world arrays for n worlds: random hands, the training angles in turn."""
+    active, length, height = bench_hands(cfg, n, seed)
+    angles = np.deg2rad(np.asarray(cfg.object.angles, np.float32))
+    angle = angles[np.arange(n) % len(angles)]
+    return (active, length, height, angle.astype(np.float32), np.zeros((n, 2), np.float32),
+            np.ones(n, np.float32))
+
+
+def _device_info():
+    import jax
+
+    d = jax.devices()[0]
+    return {"platform": d.platform, "device_kind": d.device_kind,
+            "device_count": jax.device_count(), "host_cores": os.cpu_count(),
+            "host": platform.node()}
+
+
+def _peak_memory():
+    import jax
+
+    stats = jax.devices()[0].memory_stats() or {}
+    return stats.get("peak_bytes_in_use")
+
+
+def bench_mjx(cfg: Config, num_worlds: int) -> dict:
+    """Compile and run the MJX rollout once for `num_worlds` worlds; timings in seconds."""
+    import jax
+
+    from .evaluation import Evaluator
+
+    ev = Evaluator(cfg, backend="mjx")
+    args = [jax.numpy.asarray(a) for a in bench_worlds(cfg, num_worlds)]
+    t0 = time.perf_counter()
+    compiled = ev._rollout.lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(compiled(*args))
+    first_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(compiled(*args))
+    run_s = time.perf_counter() - t0
+    steps = cfg.world.num_steps
+    return {
+        "backend": "mjx", "worlds": num_worlds, "steps": steps, "compile_s": compile_s,
+        "first_run_s": first_s, "run_s": run_s,
+        "env_steps_per_s": num_worlds * steps / run_s,
+        "hand_evals_per_s": num_worlds / run_s,
+        "unstable": int(np.asarray(out.unstable).sum()),
+        "peak_bytes": _peak_memory(),
+    }
+
+
+def bench_peer(cfg: Config, num_worlds: int, num_threads: int = 0) -> dict:
+    """The same hands for the same steps on MuJoCo C over all cores."""
+    from .mujoco_c import MujocoRollout
+
+    roll = MujocoRollout(cfg, num_threads)
+    args = bench_worlds(cfg, num_worlds)
+    t0 = time.perf_counter()
+    out = roll(*args)
+    run_s = time.perf_counter() - t0
+    roll.close()
+    steps = cfg.world.num_steps
+    return {"backend": "mujoco", "worlds": num_worlds, "steps": steps, "run_s": run_s,
+            "threads": roll.num_threads, "env_steps_per_s": num_worlds * steps / run_s,
+            "hand_evals_per_s": num_worlds / run_s,
+            "unstable": int(np.asarray(out.unstable).sum())}
+
+
+def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None = None,
+              peer_worlds: int = 400, out_dir: Path | None = None, log=print) -> dict:
+    """Runs the benchmark, writes the JSON, prints and returns the results."""
+    from .jax_setup import enable_compilation_cache
+
+    enable_compilation_cache()
+    if num_steps:
+        cfg = cfg.replace(world=dataclasses.replace(cfg.world, num_steps=num_steps))
+    info = _device_info()
+    log(f"bench: {cfg.object.shape}/{cfg.object.size} on {info['device_kind']} "
+        f"({info['platform']}), {cfg.world.num_steps} steps")
+    rows = []
+    for w in batch_sizes:
+        r = bench_mjx(cfg, w)
+        rows.append(r)
+        log(f"  mjx    W={w:6d}  compile {r['compile_s']:6.1f} s  run {r['run_s']:7.2f} s  "
+            f"{r['env_steps_per_s']:10.0f} env-steps/s")
+    peer = None
+    if peer_worlds:
+        peer = bench_peer(cfg, peer_worlds)
+        log(f"  mujoco W={peer_worlds:6d}  ({peer['threads']} threads)  run {peer['run_s']:7.2f} s  "
+            f"{peer['env_steps_per_s']:10.0f} env-steps/s")
+    full = 4000
+    gen = [r for r in rows if r["worlds"] == 400]
+    best = max(rows, key=lambda r: r["env_steps_per_s"])
+    result = {
+        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "device": info,
+        "object": {"shape": cfg.object.shape, "size": cfg.object.size},
+        "mjx": rows,
+        "peer": peer,
+        "seconds_per_generation_100x4": (gen[0]["run_s"] * full / cfg.world.num_steps
+                                         if gen else None),
+        "best_env_steps_per_s": best["env_steps_per_s"],
+        "speedup_vs_peer": (best["env_steps_per_s"] / peer["env_steps_per_s"]
+                            if peer else None),
+        "versions": _versions(),
+    }
+    out_dir = Path(out_dir) if out_dir else RESULTS_DIR
+    out_dir.mkdir(parents=True, exist_ok=True)
+    kind = info["device_kind"].replace(" ", "_").replace("/", "_")
+    path = out_dir / f"{kind}-{dt.date.today().isoformat()}.json"
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(result, indent=2))
+    os.replace(tmp, path)
+    log(_table(result))
+    log(f"wrote {path}")
+    result["path"] = str(path)
+    return result
+
+
+def _versions() -> dict:
+    import jax
+    import mujoco
+
+    return {"jax": jax.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__}
+
+
+def _table(r: dict) -> str:
+    lines = [f"{'backend':8s} {'worlds':>7s} {'steps':>6s} {'compile s':>10s} {'run s':>8s} "
+             f"{'env-steps/s':>12s} {'hand-evals/s':>13s} {'peak MiB':>9s}"]
+    for x in r["mjx"] + ([r["peer"]] if r["peer"] else []):
+        peak = x.get("peak_bytes")
+        lines.append(
+            f"{x['backend']:8s} {x['worlds']:7d} {x['steps']:6d} "
+            f"{x.get('compile_s', float('nan')):10.1f} {x['run_s']:8.2f} "
+            f"{x['env_steps_per_s']:12.0f} {x['hand_evals_per_s']:13.1f} "
+            f"{(peak / 2**20 if peak else float('nan')):9.0f}")
+    if r["seconds_per_generation_100x4"]:
+        lines.append(f"seconds per generation (100 x 4, 4000 steps): "
+                     f"{r['seconds_per_generation_100x4']:.1f}")
+    if r["speedup_vs_peer"]:
+        lines.append(f"best MJX / MuJoCo C peer: {r['speedup_vs_peer']:.2f}x")
+    return "\n".join(lines)
