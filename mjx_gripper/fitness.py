@@ -34,6 +34,36 @@ class Outcome(NamedTuple):
     ground_contact_end: Any  # bool, the object touches the ground at the end
     final_distance: Any  # m, horizontal distance of the object's centre from the palm axis
     unstable: Any  # bool, NaN or runaway state: the simulation blew up
+    max_speed: Any  # m/s, the object's highest speed at a control step (a throw shows here)
+
+
+HOLD, DROP, FAIL = 2, 1, 0  # outcome classes (thesis ch. 4): grab and hold / grab then drop / fail
+CLASS_NAMES = {HOLD: "hold", DROP: "drop", FAIL: "fail"}
+CREDIT = {HOLD: 1.0, DROP: 0.5, FAIL: 0.0}
+
+
+def classify(outcome: Outcome, cfg) -> np.ndarray:
+    """Outcome class per sample (numpy int8[...]), thresholds from `cfg.fitness`:
+
+    - hold: lifted (highest gain >= lifted_height) and still held at the end (final gain >=
+      held_height, off the ground, within the palm radius of the axis);
+    - drop: lifted, then not held at the end;
+    - fail: never lifted, or the simulation blew up.
+    """
+    f = cfg.fitness
+    lifted = np.asarray(outcome.max_height) >= f.lifted_height
+    held = ((np.asarray(outcome.final_height) >= f.held_height)
+            & ~np.asarray(outcome.ground_contact_end, bool)
+            & (np.asarray(outcome.final_distance) <= cfg.world.palm_radius))
+    ok = ~np.asarray(outcome.unstable, bool)
+    return np.where(ok & lifted & held, HOLD, np.where(ok & lifted, DROP, FAIL)).astype(np.int8)
+
+
+def credit(classes) -> np.ndarray:
+    """Thesis credit per hand: full (hold), half (drop), none (fail), averaged over the last
+    axis (samples)."""
+    c = np.asarray(classes)
+    return np.where(c == HOLD, 1.0, np.where(c == DROP, 0.5, 0.0)).mean(-1)
 
 
 def step_fitness(xp, height, prev_height, init_height, distance, on_ground, palm_radius,
@@ -46,11 +76,11 @@ def step_fitness(xp, height, prev_height, init_height, distance, on_ground, palm
 
 
 def sequence_fitness(heights, distances, on_ground, palm_radius: float, bonus: float) -> float:
-    """Fitness of a recorded height sequence (numpy; heights[0] is I and the first P)."""
+    """Fitness of a recorded sequence (numpy). heights[0] is the object's height when it
+    appeared (I); steps 1.. are scored, each against the one before (P)."""
     heights = np.asarray(heights, np.float64)
-    prev = np.concatenate([heights[:1], heights[:-1]])
-    terms = step_fitness(np, heights, prev, heights[0], np.asarray(distances),
-                         np.asarray(on_ground, bool), palm_radius, bonus)
+    terms = step_fitness(np, heights[1:], heights[:-1], heights[0], np.asarray(distances)[1:],
+                         np.asarray(on_ground, bool)[1:], palm_radius, bonus)
     return float(np.sum(terms))
 
 

@@ -41,7 +41,7 @@ from .scene import SceneIndex
 from .types import MAX_DEPTH, N_SLOTS
 
 PARK_SIZE = 5e-4  # m, half size of a parked (inactive) block
-PARK_MASS = 1e-6  # kg
+PARK_MASS = 1e-9  # kg
 PARK_INERTIA = 1e-12  # kg m^2
 OFF_MARGIN = -1.0  # m, pair margin of an inactive block: never in contact
 

@@ -97,10 +97,13 @@ class MujocoRollout:
                   for i in range(active.shape[0])]
         return self.simulate(models, self.idx, active, angle, offset, scale)
 
-    def simulate(self, models, idx: SceneIndex, active, angle, offset, scale) -> Outcome:
+    def simulate(self, models, idx: SceneIndex, active, angle, offset, scale,
+                 record: list | None = None) -> Outcome:
         """Runs the script on given per-world models (all of one size signature).
 
         `idx` may mark absent blocks with -1 (a model built with only the active blocks).
+        `record`, if a list, receives (state [W, nstate], ctrl [W, nu]) at the start of every
+        control period, after the script acted (full-physics state layout).
         """
         cfg, m = self.cfg, models[0]
         c, w, f = cfg.controller, cfg.world, cfg.fitness
@@ -140,6 +143,7 @@ class MujocoRollout:
         prev_h = np.zeros(n_world)
         max_h = np.zeros(n_world)
         unstable = np.zeros(n_world, bool)
+        max_speed = np.zeros(n_world)
         touching = np.zeros(n_world, bool)
         block_act = idx.block_actuator.reshape(-1)
         block_act = block_act[block_act >= 0]
@@ -167,6 +171,9 @@ class MujocoRollout:
                 bad = ~(np.isfinite(state).all(1) & (np.abs(qvel).max(1) < MAX_SPEED))
             unstable |= bad
             state[unstable] = init_state[unstable]
+            speed = np.linalg.norm(qvel[:, od:od + 3], axis=1)
+            live0 = (script.phase == ctl.CLOSE) & ~unstable
+            max_speed = np.where(live0, np.fmax(max_speed, speed), max_speed)
             script, joint_target, slide_target, appear = ctl.script_step(
                 np, script, np.full(n_world, t), qpos[:, palm_qpos], active[:, :, 0], touching,
                 slide0, cfg)
@@ -177,6 +184,8 @@ class MujocoRollout:
             max_h = np.where(appear, pose[:, 2], max_h)
             control[:, :, block_act] = joint_target[:, None, None]
             control[:, :, idx.slide_actuator] = slide_target[:, None]
+            if record is not None:
+                record.append((state.copy(), control[:, 0].copy()))
             self._pool.rollout(models, datas, state, control, nstep=n_sub,
                                state=out_state, sensordata=out_sensor, skip_checks=True)
             q = out_state[:, :, qadr:qadr + m.nq]
@@ -205,4 +214,5 @@ class MujocoRollout:
             ground_contact_end=on_ground,
             final_distance=dist.astype(np.float32),
             unstable=unstable,
+            max_speed=max_speed.astype(np.float32),
         )

@@ -38,6 +38,7 @@ class Carry(NamedTuple):
     init_h: jax.Array  # float32, m, object height when it appeared
     prev_h: jax.Array  # float32, m
     max_h: jax.Array  # float32, m
+    max_speed: jax.Array  # float32, m/s, object speed, sampled each control period
     unstable: jax.Array  # bool
 
 
@@ -110,6 +111,8 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
             bad = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
                     & (jnp.max(jnp.abs(d.qvel)) < MAX_SPEED))
             unstable = carry.unstable | bad
+            speed = jnp.where(carry.script.phase == ctl.CLOSE,
+                              jnp.linalg.norm(d.qvel[od:od + 3]), 0.0)
             d = jax.tree_util.tree_map(lambda a, b: jnp.where(unstable, a, b), d0, d)
             script, joint_target, slide_target, appear = ctl.script_step(
                 jnp, carry.script, t, d.qpos[palm_qpos], active[:, 0], touching(d), slide0, cfg)
@@ -120,6 +123,7 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
             d = d.replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
             carry = carry._replace(
                 data=d, script=script, unstable=unstable,
+                max_speed=jnp.maximum(carry.max_speed, jnp.where(unstable, 0.0, speed)),
                 init_h=jnp.where(appear, pose[2], carry.init_h),
                 prev_h=jnp.where(appear, pose[2], carry.prev_h),
                 max_h=jnp.where(appear, pose[2], carry.max_h),
@@ -128,7 +132,7 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
             return carry, None
 
         zero = jnp.zeros((), jnp.float32)
-        carry = Carry(d0, ctl.initial_state(jnp), zero, zero, zero, zero,
+        carry = Carry(d0, ctl.initial_state(jnp), zero, zero, zero, zero, zero,
                       jnp.zeros((), bool))
         carry, _ = jax.lax.scan(period, carry, jnp.arange(n_ctrl))
         d = carry.data
@@ -147,6 +151,7 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
             ground_contact_end=on_ground,
             final_distance=dist,
             unstable=unstable,
+            max_speed=carry.max_speed,
         )
 
     def rollout(active, length, height, angle, offset, scale):

@@ -1,0 +1,60 @@
+"""Reference hands: hand-designed genomes with expected outcomes (`configs/reference_hands.toml`).
+
+They are the physics sanity checks of the simulator (tests/test_physics.py) and the ground
+truth that judging (outcome classes) is checked against.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from .config import CONFIG_DIR
+
+REFERENCE_FILE = CONFIG_DIR / "reference_hands.toml"
+
+
+@dataclasses.dataclass(frozen=True)
+class Expectation:
+    shape: str
+    size: str
+    angles: tuple[float, ...]  # deg
+    outcome: str  # hold, drop, fail or lifts
+
+
+@dataclasses.dataclass(frozen=True)
+class ReferenceHand:
+    name: str
+    about: str
+    active: np.ndarray  # bool[5, 3]
+    length: np.ndarray  # float32[5, 3], m
+    height: np.ndarray  # float32[5, 3], m
+    expect: tuple[Expectation, ...]
+
+
+def load_reference_hands(path: str | Path = REFERENCE_FILE) -> dict[str, ReferenceHand]:
+    """Reads the reference hands, by name."""
+    with open(path, "rb") as fh:
+        raw = tomllib.load(fh)
+    hands = {}
+    for h in raw["hand"]:
+        if "fingers" in h:  # explicit [[length_cm, height_cm], ...] per slot
+            active = np.zeros((5, 3), bool)
+            length = np.zeros((5, 3), np.float32)
+            height = np.zeros((5, 3), np.float32)
+            for s, finger in enumerate(h["fingers"]):
+                for d, (ln, ht) in enumerate(finger):
+                    active[s, d], length[s, d], height[s, d] = True, ln / 100, ht / 100
+        else:
+            depths = np.asarray(h["depths"])
+            active = np.arange(3)[None, :] < depths[:, None]
+            length = np.where(active, h["length_cm"] / 100, 0.0).astype(np.float32)
+            height = np.where(active, h["height_cm"] / 100, 0.0).astype(np.float32)
+        expect = tuple(
+            Expectation(e["shape"], e["size"], tuple(e.get("angles", [0.0])), e["outcome"])
+            for e in h["expect"])
+        hands[h["name"]] = ReferenceHand(h["name"], h["about"], active, length, height, expect)
+    return hands

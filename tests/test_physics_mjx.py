@@ -1,0 +1,68 @@
+"""The MJX rollout (JAX backend, here on the JAX CPU device) against the reference hands and the
+MuJoCo C backend. One compiled rollout (large sphere, 8 worlds, the full 4000 steps) serves every
+test in this module.
+"""
+
+import numpy as np
+import pytest
+
+from mjx_gripper.bench import bench_hands
+from mjx_gripper.config import Config, ObjectConfig
+from mjx_gripper.evaluation import Evaluator
+from mjx_gripper.fitness import CLASS_NAMES, FAIL, HOLD, classify
+from mjx_gripper.mujoco_c import MujocoRollout
+from mjx_gripper.reference import load_reference_hands
+
+CFG = Config(object=ObjectConfig(shape="sphere", size="large"))
+NAMES = ["full", "short_fingers", "one_block", "empty"]
+EXPECT = [HOLD, FAIL, FAIL, FAIL]
+
+
+@pytest.fixture(scope="module")
+def worlds():
+    hands = load_reference_hands()
+    a, ln, h = bench_hands(CFG, 4, seed=11)
+    active = np.concatenate([np.stack([hands[n].active for n in NAMES]), a])
+    length = np.concatenate([np.stack([hands[n].length for n in NAMES]), ln])
+    height = np.concatenate([np.stack([hands[n].height for n in NAMES]), h])
+    w = len(active)
+    return active, length, height, np.zeros(w, np.float32), np.zeros((w, 2), np.float32), \
+        np.ones(w, np.float32)
+
+
+@pytest.fixture(scope="module")
+def mjx_out(worlds):
+    return Evaluator(CFG, backend="mjx").worlds(*worlds)
+
+
+def test_reference_hands_mjx(mjx_out):
+    classes = classify(mjx_out, CFG)
+    for name, expect, got in zip(NAMES, EXPECT, classes[:4], strict=True):
+        assert got == expect, f"{name}: expected {CLASS_NAMES[expect]}, got {CLASS_NAMES[got]}"
+    assert mjx_out.final_height[0] > CFG.controller.lift_height - 0.02
+
+
+def test_no_nan_no_blow_up_mjx(mjx_out):
+    assert not mjx_out.unstable.any()
+    for f in mjx_out:
+        assert np.isfinite(np.asarray(f, np.float64)).all()
+    assert mjx_out.max_speed.max() < 3.0
+
+
+def test_object_alone_stays_put_mjx(mjx_out):
+    empty = NAMES.index("empty")
+    assert abs(mjx_out.final_height[empty]) < 1e-3
+    assert mjx_out.final_distance[empty] < 1e-3
+    assert not mjx_out.touched[empty]
+
+
+def test_mjx_and_mujoco_c_agree_on_reference_outcomes(worlds, mjx_out):
+    c_out = MujocoRollout(CFG)(*worlds)
+    np.testing.assert_array_equal(classify(mjx_out, CFG)[:4], classify(c_out, CFG)[:4])
+    # touch and lift happen within a few control periods of each other
+    for i in range(4):
+        assert mjx_out.touched[i] == c_out.touched[i]
+        if c_out.touched[i]:
+            assert abs(mjx_out.touch_time[i] - c_out.touch_time[i]) < 0.05
+    # a held sphere is held at nearly the same height (2 cm, the held threshold)
+    assert abs(mjx_out.final_height[0] - c_out.final_height[0]) < 0.02
