@@ -7,9 +7,10 @@ noisy trials.
 
 Tolerances. Accelerations are compared as ||a_superset - a_reduced|| / (||a_reduced|| + 1), in
 the model's units (m/s^2, rad/s^2): the +1 keeps resting states (a ~ 0) from dividing by noise.
-MuJoCo C (float64) measures at most ~2e-5 (the constraint solver's tolerance; parked blocks weigh
-1e-9 kg), so 1e-3 is 50x above what we see and 100x below the error stale derived fields cause
-(18% median, NOTES-MJX.md). MJX runs in float32: 1e-2.
+MuJoCo C (float64) measured median 2e-6 and at most 1.3e-4 over 3,200 states of 40 hands and all
+four shapes (the constraint solver's tolerance; parked blocks weigh 1e-9 kg), so 1e-3 is 8x above
+what we see and 100x below the error stale derived fields cause (18% median, NOTES-MJX.md).
+MJX runs in float32: 1e-2.
 """
 
 import numpy as np
