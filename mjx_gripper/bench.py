@@ -45,8 +45,10 @@ def bench_worlds(cfg: Config, n: int, seed: int = 0):
     active, length, height = bench_hands(cfg, n, seed)
     angles = np.deg2rad(np.asarray(cfg.object.angles, np.float32))
     angle = angles[np.arange(n) % len(angles)]
+    from .scene import palm_gap
+
     return (active, length, height, angle.astype(np.float32), np.zeros((n, 2), np.float32),
-            np.ones(n, np.float32))
+            np.ones(n, np.float32), np.full(n, palm_gap(cfg), np.float32))
 
 
 def _device_info():
@@ -71,8 +73,10 @@ def bench_mjx(cfg: Config, num_worlds: int) -> dict:
 
     from .evaluation import Evaluator
 
+    from .evaluation import shard_worlds
+
     ev = Evaluator(cfg, backend="mjx")
-    args = [jax.numpy.asarray(a) for a in bench_worlds(cfg, num_worlds)]
+    args = shard_worlds(list(bench_worlds(cfg, num_worlds)))
     t0 = time.perf_counter()
     compiled = ev._rollout.lower(*args).compile()
     compile_s = time.perf_counter() - t0

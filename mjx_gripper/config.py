@@ -79,6 +79,7 @@ class PhysicsConfig:
     solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
     finger_finger_contacts: bool = False  # ours: 5 slots 72 deg apart; off for speed (NOTES-MJX)
     block_ground_contacts: bool = True  # fingertips can jam on the ground, as in the thesis
+    tip_proxy: bool = True  # ours: block-ground contact through a sphere at each block's tip
     joint_damping: float = 0.002  # N m s/rad on each hinge: ODE's angular damping stand-in
     armature: float = 1e-5  # kg m^2 on each hinge, numerical stiffening
     servo_kv: float = 0.5  # N m s/rad, velocity servo gain (ODE motor: velocity target, capped force)

@@ -29,6 +29,28 @@ class Evaluation(NamedTuple):
     outcome: Outcome  # fields [..., P, S]
 
 
+def shard_worlds(arrays: list[np.ndarray]) -> list[jax.Array]:
+    """Puts world arrays on the local devices, split along the world axis (axis 0).
+
+    With one device this is a plain transfer. With several, the world count is padded (by
+    repeating the last world) to a multiple of the device count and each device gets a
+    contiguous block; jit then partitions the vmapped rollout, which has no cross-world
+    communication. Callers drop the padded worlds from the result.
+    """
+    devices = jax.local_devices()
+    if len(devices) == 1:
+        return [jnp.asarray(a) for a in arrays]
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    n = arrays[0].shape[0]
+    pad = (-n) % len(devices)
+    if pad:
+        arrays = [np.concatenate([a, np.repeat(a[-1:], pad, axis=0)]) for a in arrays]
+    mesh = Mesh(np.array(devices), ("worlds",))
+    sharding = NamedSharding(mesh, PartitionSpec("worlds"))
+    return [jax.device_put(a, sharding) for a in arrays]
+
+
 def resolve_backend(name: str) -> str:
     """'auto' -> 'mjx' with an accelerator, else 'mujoco'."""
     if name != "auto":
@@ -63,22 +85,29 @@ class Evaluator:
         else:
             raise ValueError(f"backend {self.backend!r}: expected one of auto, mjx, mujoco")
 
-    def worlds(self, active, length, height, angle, offset, scale) -> Outcome:
-        """Runs W independent worlds (flat arrays, see rollout.make_rollout); numpy Outcome."""
-        if self.backend == "mjx":
-            out = self._rollout(jnp.asarray(active, bool), jnp.asarray(length, jnp.float32),
-                                jnp.asarray(height, jnp.float32), jnp.asarray(angle, jnp.float32),
-                                jnp.asarray(offset, jnp.float32), jnp.asarray(scale, jnp.float32))
-            return Outcome(*(np.asarray(x) for x in jax.device_get(out)))
-        return self._c(np.asarray(active, bool), np.asarray(length), np.asarray(height),
-                       np.asarray(angle), np.asarray(offset), np.asarray(scale))
+    def worlds(self, active, length, height, angle, offset, scale, gap=None) -> Outcome:
+        """Runs W independent worlds (flat arrays, see rollout.make_rollout); numpy Outcome.
+
+        `gap` (m, per world) defaults to this config's palm gap. On MJX with several local
+        devices the worlds are sharded over them (padded to a multiple of the device count).
+        """
+        n = np.shape(active)[0]
+        gap = np.full(n, self.idx.gap, np.float32) if gap is None else np.asarray(gap)
+        if self.backend == "mujoco":
+            return self._c(np.asarray(active, bool), np.asarray(length), np.asarray(height),
+                           np.asarray(angle), np.asarray(offset), np.asarray(scale), gap)
+        args = [np.asarray(active, bool)] + [np.asarray(x, np.float32) for x in
+                                             (length, height, angle, offset, scale, gap)]
+        args = shard_worlds(args)
+        out = jax.device_get(self._rollout(*args))
+        return Outcome(*(np.asarray(x)[:n] for x in out))
 
     def lower(self, num_worlds: int):
         """The MJX rollout lowered for `num_worlds` worlds (for compile timing in benchmarks)."""
         w = num_worlds
         z3 = jnp.zeros((w, 5, 3), jnp.float32)
         return self._rollout.lower(jnp.zeros((w, 5, 3), bool), z3, z3, jnp.zeros(w),
-                                   jnp.zeros((w, 2)), jnp.ones(w))
+                                   jnp.zeros((w, 2)), jnp.ones(w), jnp.zeros(w))
 
     def evaluate(self, genomes, samples: Samples) -> Evaluation:
         """Fitness (mean over samples) and per-sample outcomes of every hand in every sample."""

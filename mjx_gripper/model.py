@@ -114,6 +114,16 @@ def hand_fields(xp, base: dict[str, Any], active, length, height, cfg: Config,
         "geom_aabb": _set(xp, base["geom_aabb"], geoms,
                           xp.concatenate([xp.zeros_like(half), half], -1)),
     }
+    if (idx.tip_geom >= 0).all():  # fingertip sphere: radius width/2, at the block's far end
+        tips = idx.tip_geom.reshape(-1)
+        r = xp.where(a, hw, PARK_SIZE)
+        tip_pos = xp.where(act3, xp.stack([-ht / 2, xp.zeros_like(ht), -ln + hw], -1), 0.0)
+        rr = xp.stack([r, xp.zeros_like(r), xp.zeros_like(r)], -1)
+        out["geom_size"] = _set(xp, out["geom_size"], tips, rr)
+        out["geom_pos"] = _set(xp, out["geom_pos"], tips, tip_pos)
+        out["geom_rbound"] = _set(xp, out["geom_rbound"], tips, r)
+        out["geom_aabb"] = _set(xp, out["geom_aabb"], tips, xp.concatenate(
+            [xp.zeros_like(rr), xp.stack([r, r, r], -1)], -1))
     gear = base["actuator_gear"]
     out["actuator_gear"] = _set(xp, gear, (acts, 0), xp.where(a, 1.0, 0.0).astype(gear.dtype))
     margin = xp.where(a, 0.0, OFF_MARGIN)

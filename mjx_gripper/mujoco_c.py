@@ -90,14 +90,15 @@ class MujocoRollout:
             self._cache[key] = hand
         return hand
 
-    def __call__(self, active, length, height, angle, offset, scale) -> Outcome:
-        """W worlds of the superset with each world's genome applied (rollout's signature)."""
+    def __call__(self, active, length, height, angle, offset, scale, gap=None) -> Outcome:
+        """W worlds of the superset with each world's genome applied (rollout's signature;
+        gap defaults to the config's)."""
         active = np.asarray(active, bool)
         models = [self.hand_model(active[i], length[i], height[i], scale[i])
                   for i in range(active.shape[0])]
-        return self.simulate(models, self.idx, active, angle, offset, scale)
+        return self.simulate(models, self.idx, active, angle, offset, scale, gap)
 
-    def simulate(self, models, idx: SceneIndex, active, angle, offset, scale,
+    def simulate(self, models, idx: SceneIndex, active, angle, offset, scale, gap=None,
                  record: list | None = None) -> Outcome:
         """Runs the script on given per-world models (all of one size signature).
 
@@ -117,8 +118,9 @@ class MujocoRollout:
         pose = ctl.object_pose(np, idx.shape, np.asarray(angle, np.float64),
                                np.asarray(offset, np.float64), half)
 
+        gap = np.full(n_world, idx.gap) if gap is None else np.asarray(gap, np.float64)
         slide0 = ctl.slide_start(np, idx.shape, np.asarray(angle, np.float64), half,
-                                 idx.palm_height, idx.gap)
+                                 idx.palm_height, gap)
         spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         nstate = mujoco.mj_stateSize(m, spec)
         q0 = initial_qpos(m, cfg, idx)

@@ -51,10 +51,12 @@ def initial_qpos(m, cfg: Config, idx: SceneIndex) -> np.ndarray:
 
 
 def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarray):
-    """Returns rollout(active, length, height, angle, offset, scale) -> Outcome, batched on W.
+    """Returns rollout(active, length, height, angle, offset, scale, gap) -> Outcome on W worlds.
 
     Args of the returned function (W worlds): active bool[W, 5, 3]; length, height
-    float32[W, 5, 3] m; angle float32[W] rad; offset float32[W, 2] m; scale float32[W].
+    float32[W, 5, 3] m; angle float32[W] rad; offset float32[W, 2] m; scale float32[W] (object
+    size relative to the compiled one); gap float32[W] m (palm underside above the object's top
+    at the start: scene.palm_gap of the config a world belongs to).
     """
     c, w, f = cfg.controller, cfg.world, cfg.fitness
     n_sub = c.control_substeps
@@ -68,10 +70,10 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
     block_act = np.asarray(idx.block_actuator.reshape(-1))
     palm_qpos = np.asarray(idx.block_qpos[:, 0])
 
-    def one_world(model, active, angle, offset, scale):
+    def one_world(model, active, angle, offset, scale, gap):
         half = half0 * scale
         pose = ctl.object_pose(jnp, idx.shape, angle, offset, half)
-        slide0 = ctl.slide_start(jnp, idx.shape, angle, half, idx.palm_height, idx.gap)
+        slide0 = ctl.slide_start(jnp, idx.shape, angle, half, idx.palm_height, gap)
         q0 = jnp.asarray(qpos_init, jnp.float32).at[idx.slide_qpos].set(slide0)
         d0 = mjx.make_data(model).replace(qpos=q0)
         d0 = mjx.forward(model, d0)
@@ -154,11 +156,11 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
             max_speed=carry.max_speed,
         )
 
-    def rollout(active, length, height, angle, offset, scale):
+    def rollout(active, length, height, angle, offset, scale, gap):
         axes = batch_in_axes(m)
         models = jax.vmap(lambda a, ln, h, s: apply_genome(m, a, ln, h, s, cfg, idx),
                           out_axes=axes)(active, length, height, scale)
-        return jax.vmap(one_world, in_axes=(axes, 0, 0, 0, 0))(
-            models, active, angle, offset, scale)
+        return jax.vmap(one_world, in_axes=(axes, 0, 0, 0, 0, 0))(
+            models, active, angle, offset, scale, gap)
 
     return rollout

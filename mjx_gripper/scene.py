@@ -14,7 +14,7 @@ Collisions: every geom has contype = conaffinity = 0 and MuJoCo tests only the e
 listed in `SceneIndex` (object-ground, object-palm, object-block, block-ground; finger-finger
 only if configured), so MJX's fixed contact count stays small (docs/physics.md).
 
-The cylinder object is a convex 24-gon prism mesh: MJX's JAX backend has no cylinder-box
+The cylinder object is a convex 16-gon prism mesh: MJX's JAX backend has no cylinder-box
 collision (NOTES-MJX.md). The palm's collision proxy is a 12-gon prism mesh for the same reason;
 its visual is a true cylinder.
 """
@@ -31,7 +31,7 @@ from .config import Config
 from .types import MAX_DEPTH, N_SLOTS
 
 PARK_XY = (3.0, 0.0)  # m, where the object waits (on the ground, far away) until it appears
-MESH_SIDES_CYLINDER = 24
+MESH_SIDES_CYLINDER = 16  # MJX warns above 20 vertices on a face
 MESH_SIDES_PALM = 12
 
 # Large object dimensions, m (ours: can-like; SPEC 'object sizes').
@@ -114,6 +114,7 @@ class SceneIndex:
     object_dof: int  # 6 entries
     block_body: np.ndarray  # int[5, 3]
     block_geom: np.ndarray  # int[5, 3]
+    tip_geom: np.ndarray  # int[5, 3], the fingertip sphere (block-ground contact); -1 if none
     block_qpos: np.ndarray  # int[5, 3]
     block_dof: np.ndarray  # int[5, 3]
     block_actuator: np.ndarray  # int[5, 3]
@@ -230,6 +231,10 @@ def build_spec(cfg: Config, hand=None) -> mujoco.MjSpec:
             body.add_geom(name=f"block_{s}_{d}", type=mujoco.mjtGeom.mjGEOM_BOX,
                           pos=[-hmax, 0, -lmax], size=[hmax, half_w, lmax], mass=w.block_mass,
                           contype=0, conaffinity=0, rgba=[0.9, 0.75, 0.3, 1])
+            if p.block_ground_contacts and p.tip_proxy:
+                body.add_geom(name=f"tip_{s}_{d}", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                              pos=[-hmax, 0, -2 * lmax + half_w], size=[half_w, 0, 0], mass=0,
+                              contype=0, conaffinity=0, group=3, rgba=[0.9, 0.75, 0.3, 0.0])
             act = spec.add_actuator(name=f"servo_{s}_{d}", target=f"hinge_{s}_{d}",
                                     trntype=mujoco.mjtTrn.mjTRN_JOINT)
             act.set_to_velocity(kv=p.servo_kv)
@@ -259,7 +264,8 @@ def build_spec(cfg: Config, hand=None) -> mujoco.MjSpec:
         pair(f"object_block_{s}_{d}", "object", f"block_{s}_{d}")
     if p.block_ground_contacts:
         for s, d in blocks:
-            pair(f"block_ground_{s}_{d}", f"block_{s}_{d}", "ground")
+            geom = f"tip_{s}_{d}" if p.tip_proxy else f"block_{s}_{d}"
+            pair(f"block_ground_{s}_{d}", geom, "ground")
     if p.finger_finger_contacts:
         for s, d1 in blocks:
             t = (s + 1) % N_SLOTS  # neighbouring fingers only
@@ -321,6 +327,7 @@ def _index(m: mujoco.MjModel, cfg: Config) -> SceneIndex:
         object_dof=int(m.jnt_dofadr[objjnt]),
         block_body=per_block(obj.mjOBJ_BODY, "block_", blocks),
         block_geom=per_block(obj.mjOBJ_GEOM, "block_", blocks),
+        tip_geom=per_block(obj.mjOBJ_GEOM, "tip_", blocks),
         block_qpos=np.where(jnt_ok, m.jnt_qposadr[jnt], -1),
         block_dof=np.where(jnt_ok, m.jnt_dofadr[jnt], -1),
         block_actuator=per_block(obj.mjOBJ_ACTUATOR, "servo_", blocks),
