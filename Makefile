@@ -1,0 +1,52 @@
+# mjx_gripper. `make evolve` and `make test` work on a fresh clone: the first run creates .venv
+# (Python 3.12) and installs the package with its dev extras; later runs reuse it.
+#
+#   make evolve                                  small CPU budget, medium sphere (about a minute)
+#   make evolve OBJECT=box SIZE=large SEED=3     any object/size/seed
+#   make evolve POPULATION=100 GENERATIONS=250 BACKEND=mjx   thesis scale, on a GPU
+#   make evolve ARGS="--set ga.mutation_rate=0.2 --resume"   any other `mjx-gripper evolve` option
+#   make test                                    the test suite on the JAX CPU backend
+
+OBJECT ?= sphere
+SIZE ?= medium
+SEED ?= 0
+# A small budget: 50 hands x 20 generations of the medium sphere take about a minute with
+# MuJoCo C on a 2-core CPU (README.md, "make evolve").
+GENERATIONS ?= 20
+POPULATION ?= 50
+BACKEND ?= auto
+ARGS ?=
+
+VENV := .venv
+# Python 3.12 (jax hangs on this machine's 3.11): PY312 if given, else python3.12 on PATH if it
+# runs, else pyenv's. Evaluated only when .venv has to be made.
+PY312 ?= $(shell for p in python3.12 $(HOME)/.pyenv/versions/3.12*/bin/python3.12 \
+	/root/.pyenv/versions/3.12*/bin/python3.12; do \
+	"$$p" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 12))' >/dev/null 2>&1 \
+	&& { echo "$$p"; break; }; done)
+
+$(VENV)/.installed: pyproject.toml
+	@if ! $(VENV)/bin/python -c 'import sys; sys.exit(sys.version_info[:2] != (3, 12))' \
+		2>/dev/null; then \
+		py="$(PY312)"; \
+		if [ -z "$$py" ] || ! "$$py" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 12))' \
+			2>/dev/null; then \
+			echo "error: Python 3.12 not found (tried python3.12 and" \
+				"~/.pyenv/versions/3.12*/bin/python3.12); install it or pass" \
+				"PY312=/path/to/python3.12" >&2; \
+			exit 1; \
+		fi; \
+		echo "creating $(VENV) with $$py"; \
+		rm -rf $(VENV) && "$$py" -m venv $(VENV); \
+	fi
+	$(VENV)/bin/python -m pip install -e '.[dev]'
+	touch $@
+
+evolve: $(VENV)/.installed
+	$(VENV)/bin/mjx-gripper evolve --object $(OBJECT) --size $(SIZE) --seed $(SEED) \
+		--generations $(GENERATIONS) --population $(POPULATION) --backend $(BACKEND) $(ARGS)
+
+test: $(VENV)/.installed
+	JAX_PLATFORMS=cpu $(VENV)/bin/pytest -q
+
+.PHONY: evolve test

@@ -1,0 +1,295 @@
+"""The run directory (STYLE 'Run directory'; SPEC 'Figures users expect'): what a run leaves.
+
+    runs/<shape>-<size>/seed-<k>/
+      config.toml          the resolved config (config.to_toml)
+      meta.json            seed, backend, device, versions, git sha, start time, command line
+      metrics.csv          one row per generation (METRIC_FIELDS), appended and flushed
+      best/gen_XXXX.json   best hand of generation XXXX (genome.to_dict + fitness)
+      best_genome.json     best hand so far (genome.to_dict + fitness + generation)
+      population.npz       final population (active, length, height) and fitness
+      plots/fitness.png    fitness curve
+      best_hand.xml        standalone MJCF of the best hand (io/mjcf_export.py)
+      checkpoint/          state.npz + state.json (io/checkpoint.py)
+
+Every file is written atomically (io/atomic.py). metrics.csv is the one append-only file: each
+row goes out in one write and is fsynced; a reader drops an unfinished last line, and a resume
+rewrites the file (atomically) to the checkpoint's generation. No jax import here, so the CLI can
+check a run directory before it loads jax.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime
+import importlib.metadata
+import io
+import json
+import os
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+from mjx_gripper.config import Config, ConfigError, load_config, to_dict, to_toml
+from mjx_gripper.io import atomic
+
+METRIC_FIELDS = (
+    "generation", "best", "mean", "median", "best_ever", "mean_blocks", "best_blocks",
+    "seconds", "num_unstable",
+)
+INT_FIELDS = ("generation", "best_blocks", "num_unstable")
+# Settings a resumed run may change: they do not alter the evolution's numbers.
+RESUMABLE_KEYS = ("ga.num_generations", "run.checkpoint_every", "run.num_threads",
+                  "run.out_dir", "run.backend")
+VERSIONED_PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy")
+RUN_FILES = ("config.toml", "meta.json", "metrics.csv", "best_genome.json", "population.npz",
+             "best_hand.xml")
+RUN_DIRS = ("best", "plots", "checkpoint")
+
+
+class RunDirError(RuntimeError):
+    """A run directory cannot be used as asked (one line saying why and what to do)."""
+
+
+def default_run_dir(cfg: Config) -> Path:
+    """runs/<shape>-<size>/seed-<k> under cfg.run.out_dir."""
+    o = cfg.object
+    return Path(cfg.run.out_dir) / f"{o.shape}-{o.size}" / f"seed-{cfg.run.seed}"
+
+
+def resume_mismatches(stored: Config, cfg: Config) -> list[str]:
+    """Dotted settings that differ between a stored config and `cfg`, RESUMABLE_KEYS aside."""
+    a, b = to_dict(stored), to_dict(cfg)
+    return [
+        f"{section}.{key}"
+        for section in a
+        for key in a[section]
+        if f"{section}.{key}" not in RESUMABLE_KEYS and a[section][key] != b[section][key]
+    ]
+
+
+def format_metric(name: str, value: Any) -> str:
+    """A metric as CSV text: ints as ints, floats with every digit (exact round trip)."""
+    return str(int(value)) if name in INT_FIELDS else repr(float(value))
+
+
+def git_sha(start: Path | None = None) -> str | None:
+    """The commit checked out in the repository holding this package, read from .git; or None."""
+    here = (start or Path(__file__)).resolve()
+    for folder in (here, *here.parents):
+        git = folder / ".git"
+        if git.is_file():  # a worktree or submodule: "gitdir: <path>"
+            text = git.read_text().strip()
+            if not text.startswith("gitdir:"):
+                return None
+            git = (folder / text.partition(":")[2].strip()).resolve()
+        if git.is_dir():
+            return _read_head(git)
+    return None
+
+
+def _read_head(git: Path) -> str | None:
+    try:
+        head = (git / "HEAD").read_text().strip()
+        if not head.startswith("ref:"):
+            return head or None
+        ref = head.partition(":")[2].strip()
+        for base in (git, _common_dir(git)):
+            if (base / ref).is_file():
+                return (base / ref).read_text().strip()
+            packed = base / "packed-refs"
+            if packed.is_file():
+                for line in packed.read_text().splitlines():
+                    sha, _, name = line.partition(" ")
+                    if name == ref:
+                        return sha
+    except OSError:
+        return None
+    return None
+
+
+def _common_dir(git: Path) -> Path:
+    common = git / "commondir"
+    return (git / common.read_text().strip()).resolve() if common.is_file() else git
+
+
+def make_meta(cfg: Config, backend: str, device: str, argv: list[str] | None = None) -> dict:
+    """meta.json's contents for a run starting now."""
+    versions = {}
+    for name in VERSIONED_PACKAGES:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = None
+    return {
+        "seed": cfg.run.seed,
+        "object": cfg.object.shape,
+        "size": cfg.object.size,
+        "backend": backend,
+        "device": device,
+        "versions": {"python": sys.version.split()[0], **versions},
+        "git_sha": git_sha(),
+        "start_time": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "command": list(sys.argv if argv is None else argv),
+        "resumed": [],
+    }
+
+
+class RunDir:
+    """Paths and writers of one run directory."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+
+    config_path = property(lambda self: self.path / "config.toml")
+    meta_path = property(lambda self: self.path / "meta.json")
+    metrics_path = property(lambda self: self.path / "metrics.csv")
+    best_dir = property(lambda self: self.path / "best")
+    best_genome_path = property(lambda self: self.path / "best_genome.json")
+    population_path = property(lambda self: self.path / "population.npz")
+    plots_dir = property(lambda self: self.path / "plots")
+    fitness_plot_path = property(lambda self: self.path / "plots" / "fitness.png")
+    hand_xml_path = property(lambda self: self.path / "best_hand.xml")
+    checkpoint_dir = property(lambda self: self.path / "checkpoint")
+
+    def best_path(self, generation: int) -> Path:
+        """best/gen_XXXX.json for one generation."""
+        return self.best_dir / f"gen_{generation:04d}.json"
+
+    # ---------------------------------------------------------------- start and resume
+
+    def start(self, cfg: Config, meta: dict) -> None:
+        """Prepares a fresh run: clears an earlier run's files, writes config, meta, CSV header."""
+        for name in RUN_FILES:
+            (self.path / name).unlink(missing_ok=True)
+        for name in RUN_DIRS:
+            shutil.rmtree(self.path / name, ignore_errors=True)
+        self.path.mkdir(parents=True, exist_ok=True)
+        atomic.remove_stale_temps(self.path)
+        self.best_dir.mkdir()
+        self.plots_dir.mkdir()
+        atomic.write_text(self.config_path, to_toml(cfg))
+        self.write_meta(meta)
+        atomic.write_text(self.metrics_path, ",".join(METRIC_FIELDS) + "\n")
+
+    def resume(self, generation: int, cfg: Config, argv: list[str] | None = None) -> None:
+        """Rolls the run back to a checkpoint at `generation`: metrics.csv and best/ truncated,
+        config.toml updated (num_generations may grow), the resume noted in meta.json."""
+        for folder in (self.path, self.best_dir, self.plots_dir, self.checkpoint_dir):
+            folder.mkdir(parents=True, exist_ok=True)
+            atomic.remove_stale_temps(folder)
+        rows = [r for r in self.read_metrics() if r["generation"] <= generation]
+        self.write_metrics(rows)
+        for path in self.best_dir.glob("gen_*.json"):
+            if int(path.stem.removeprefix("gen_")) > generation:
+                path.unlink()
+        atomic.write_text(self.config_path, to_toml(cfg))
+        meta = self.read_meta()
+        meta.setdefault("resumed", []).append({
+            "generation": generation,
+            "time": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            "command": list(sys.argv if argv is None else argv),
+        })
+        self.write_meta(meta)
+
+    def read_config(self) -> Config:
+        """The run's stored config.toml."""
+        return load_config(self.config_path)
+
+    def write_meta(self, meta: dict) -> None:
+        """Atomically writes meta.json."""
+        atomic.write_text(self.meta_path, json.dumps(meta, indent=2) + "\n")
+
+    def read_meta(self) -> dict:
+        """The run's meta.json."""
+        return json.loads(self.meta_path.read_text())
+
+    # ---------------------------------------------------------------------- metrics
+
+    def append_metrics(self, row: dict[str, Any]) -> None:
+        """Appends one generation's row in a single write, flushed and fsynced."""
+        line = ",".join(format_metric(k, row[k]) for k in METRIC_FIELDS) + "\n"
+        fd = os.open(self.metrics_path, os.O_WRONLY | os.O_APPEND)
+        try:
+            os.write(fd, line.encode())
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def write_metrics(self, rows: list[dict[str, Any]]) -> None:
+        """Atomically rewrites metrics.csv with these rows."""
+        buf = io.StringIO()
+        buf.write(",".join(METRIC_FIELDS) + "\n")
+        for row in rows:
+            buf.write(",".join(format_metric(k, row[k]) for k in METRIC_FIELDS) + "\n")
+        atomic.write_text(self.metrics_path, buf.getvalue())
+
+    def read_metrics(self) -> list[dict[str, Any]]:
+        """The rows of metrics.csv (an unfinished last line, from a kill mid-append, dropped)."""
+        if not self.metrics_path.exists():
+            return []
+        text = self.metrics_path.read_text()
+        if text and not text.endswith("\n"):
+            text = text[: text.rfind("\n") + 1]
+        rows = []
+        for raw in csv.DictReader(io.StringIO(text)):
+            rows.append({k: int(raw[k]) if k in INT_FIELDS else float(raw[k])
+                         for k in METRIC_FIELDS})
+        return rows
+
+    # ------------------------------------------------------------------ hands, files
+
+    def write_best(self, generation: int, genome_dict: dict, fitness: float) -> None:
+        """best/gen_XXXX.json: that generation's best hand."""
+        record = {"generation": generation, "fitness": float(fitness), **genome_dict}
+        atomic.write_text(self.best_path(generation), json.dumps(record, indent=2) + "\n")
+
+    def write_best_genome(self, generation: int, genome_dict: dict, fitness: float) -> None:
+        """best_genome.json: the best hand so far, with the generation it first appeared in."""
+        record = {"generation": generation, "fitness": float(fitness), **genome_dict}
+        atomic.write_text(self.best_genome_path, json.dumps(record, indent=2) + "\n")
+
+    def write_population(self, arrays: dict[str, Any]) -> None:
+        """population.npz: named numpy arrays (active, length, height, fitness)."""
+        import numpy as np
+
+        atomic.write_with(self.population_path, lambda fh: np.savez(fh, **arrays))
+
+    def write_hand_xml(self, xml: str) -> None:
+        """best_hand.xml."""
+        atomic.write_text(self.hand_xml_path, xml)
+
+
+def check_run_dir(run_dir: RunDir, cfg: Config, resume: bool,
+                  checkpoint: dict | None) -> None:
+    """Raises RunDirError unless `run_dir` can be used as asked (fresh run or resume).
+
+    Args:
+      checkpoint: the run's checkpoint sidecar (io.checkpoint.read_info), None if it has none.
+    """
+    if not resume:
+        if checkpoint is not None:
+            done, total = checkpoint["generation"] + 1, checkpoint["num_generations"]
+            if done < total:
+                raise RunDirError(
+                    f"{run_dir.path} holds an unfinished run ({done} of {total} generations): "
+                    "pass --resume to continue it, or choose another --run-dir/--out "
+                    "(or delete it)")
+        return
+    if checkpoint is None or not run_dir.config_path.exists():
+        raise RunDirError(f"{run_dir.path}: no checkpoint to resume from; start the run "
+                          "without --resume")
+    try:
+        stored = run_dir.read_config()
+    except ConfigError as e:
+        raise RunDirError(f"{run_dir.config_path}: {e}") from None
+    diff = resume_mismatches(stored, cfg)
+    if diff:
+        raise RunDirError(
+            f"{run_dir.path}: cannot resume with settings other than the run's own "
+            f"({', '.join(diff)} differ; only {', '.join(RESUMABLE_KEYS)} may change)")
+    done = checkpoint["generation"] + 1
+    if cfg.ga.num_generations < done:
+        raise RunDirError(
+            f"{run_dir.path}: the checkpoint has {done} generations; ga.num_generations = "
+            f"{cfg.ga.num_generations} must be at least that")

@@ -1,0 +1,50 @@
+"""Shared test set-up (STYLE 'Testing jitted code on CPU quickly').
+
+JAX runs on the CPU in tests, with the persistent compilation cache on (jax_setup.py), so each
+jitted function compiles once per machine, not once per test process.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+import pytest  # noqa: E402
+
+from mjx_gripper.config import Config, load_config  # noqa: E402
+from mjx_gripper.jax_setup import enable_compilation_cache  # noqa: E402
+
+enable_compilation_cache()
+
+
+# --------------------------------------------------------------- evolution / run fixtures
+# A budget of seconds on the MuJoCo C backend: 10 hands (2 elites x 5 clones), the medium
+# sphere (1 sample), 200 physics steps (0.18 s: the hand opens and closes; no lift yet).
+# Every evolution test uses these GA settings, so next_population compiles once.
+
+TINY_OVERRIDES = {
+    "object.shape": "sphere",
+    "object.size": "medium",
+    "world.num_steps": 200,
+    "ga.population_size": 10,
+    "ga.elite_fraction": 0.2,
+    "ga.num_generations": 3,
+    "run.backend": "mujoco",
+}
+
+
+@pytest.fixture
+def tiny_cfg(tmp_path) -> Config:
+    """A seconds-long evolution config on MuJoCo C; runs go under tmp_path/runs."""
+    return load_config(overrides={**TINY_OVERRIDES, "run.out_dir": str(tmp_path / "runs")})
+
+
+@pytest.fixture(scope="session")
+def tiny_evaluator():
+    """One MuJoCo C Evaluator for the tiny config, shared by the session."""
+    from mjx_gripper.evaluation import Evaluator
+
+    evaluator = Evaluator(load_config(overrides=TINY_OVERRIDES), backend="mujoco")
+    yield evaluator
+    evaluator.close()

@@ -1,0 +1,137 @@
+"""Tests of the hand -> MJCF export (io/mjcf_export.py)."""
+
+from __future__ import annotations
+
+import jax
+import mujoco
+import numpy as np
+import pytest
+
+from mjx_gripper import controller as ctl
+from mjx_gripper.config import load_config
+from mjx_gripper.genome import empty_genome, from_fingers, index, num_blocks, random_population
+from mjx_gripper.io.mjcf_export import hand_mjcf
+from mjx_gripper.model import apply_genome_c
+from mjx_gripper.scene import build_model
+from mjx_gripper.types import MAX_DEPTH, N_SLOTS
+
+XML_ATOL = 1e-6  # MJCF prints 6 significant digits
+
+FULL = from_fingers([[(0.099, 0.03375), (0.08, 0.025), (0.066, 0.0225)]] * N_SLOTS)
+MIXED = from_fingers([[(0.07, 0.025), (0.08, 0.03), (0.09, 0.0225)], [], [(0.066, 0.03)],
+                      [(0.099, 0.03375), (0.07, 0.024)]])
+
+
+def hands(cfg):
+    randoms = random_population(jax.random.key(1), cfg, 3)
+    return [("empty", empty_genome()), ("full", FULL), ("mixed", MIXED),
+            *((f"random{i}", index(randoms, i)) for i in range(3))]
+
+
+def named(model, kind, name):
+    return mujoco.mj_name2id(model, kind, name)
+
+
+@pytest.mark.parametrize("shape", ["sphere", "capsule", "cylinder", "box"])
+def test_export_loads_with_exactly_the_genomes_blocks(shape):
+    cfg = load_config(overrides={"object.shape": shape, "object.size": "large"})
+    for label, genome in hands(cfg):
+        model = mujoco.MjModel.from_xml_string(hand_mjcf(cfg, genome))
+        n = int(num_blocks(genome))
+        bodies = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)
+                  for b in range(model.nbody)]
+        active = np.asarray(genome.active)
+        expected = {f"block_{s}_{d}" for s in range(N_SLOTS) for d in range(MAX_DEPTH)
+                    if active[s, d]}
+        assert {b for b in bodies if b.startswith("block_")} == expected, label
+        assert model.njnt == n + 2, label  # hinges + slide + the object's free joint
+        assert model.nu == n + 1, label  # servos + lift
+        assert model.npair == 2 + 2 * n, label  # object-ground/palm + block-object/ground
+        assert model.nsensor == 0
+
+
+def test_block_sizes_match_the_batched_model_fields():
+    """The same numbers as model.hand_fields (through apply_genome_c)."""
+    cfg = load_config(overrides={"object.shape": "capsule"})
+    superset, idx = build_model(cfg)
+    for label, genome in hands(cfg):
+        hand = apply_genome_c(superset, genome.active, genome.length, genome.height, 1.0, cfg,
+                              idx)
+        exported = mujoco.MjModel.from_xml_string(hand_mjcf(cfg, genome))
+        active = np.asarray(genome.active)
+        for s in range(N_SLOTS):
+            for d in range(MAX_DEPTH):
+                if not active[s, d]:
+                    continue
+                g_hand = idx.block_geom[s, d]
+                g_out = named(exported, mujoco.mjtObj.mjOBJ_GEOM, f"block_{s}_{d}")
+                b_out = named(exported, mujoco.mjtObj.mjOBJ_BODY, f"block_{s}_{d}")
+                for field in ("geom_size", "geom_pos"):
+                    np.testing.assert_allclose(getattr(exported, field)[g_out],
+                                               getattr(hand, field)[g_hand], atol=XML_ATOL,
+                                               err_msg=f"{label} {field} {s},{d}")
+                np.testing.assert_allclose(exported.body_pos[b_out],
+                                           hand.body_pos[idx.block_body[s, d]], atol=XML_ATOL)
+                np.testing.assert_allclose(exported.body_mass[b_out], cfg.world.block_mass)
+                h, ln = float(genome.height[s, d]), float(genome.length[s, d])
+                np.testing.assert_allclose(exported.geom_size[g_out],
+                                           [h / 2, cfg.world.block_width / 2, ln / 2],
+                                           atol=XML_ATOL)
+                if d > 0:
+                    np.testing.assert_allclose(exported.body_pos[b_out],
+                                               [0, 0, -float(genome.length[s, d - 1])],
+                                               atol=XML_ATOL)
+
+
+@pytest.mark.parametrize("shape", ["box", "sphere"])
+def test_object_in_sample_0_pose_and_start_keyframe(shape):
+    cfg = load_config(overrides={"object.shape": shape, "object.angles": "90, 0"})
+    _, idx = build_model(cfg)
+    model = mujoco.MjModel.from_xml_string(hand_mjcf(cfg, MIXED))
+    angle = np.deg2rad(90.0)  # sample 0 (the sphere's only sample is the first angle too)
+    pose = ctl.object_pose(np, shape, angle, np.zeros(2), idx.half_sizes)
+    body = named(model, mujoco.mjtObj.mjOBJ_BODY, "object")
+    np.testing.assert_allclose(model.body_pos[body], pose[:3], atol=XML_ATOL)
+    np.testing.assert_allclose(model.body_quat[body], pose[3:], atol=XML_ATOL)
+    key = named(model, mujoco.mjtObj.mjOBJ_KEY, "start")
+    assert key >= 0
+    q = model.key_qpos[key]
+    for s in (0, 2, 3):  # the slots with fingers
+        j = named(model, mujoco.mjtObj.mjOBJ_JOINT, f"hinge_{s}_0")
+        assert q[model.jnt_qposadr[j]] == pytest.approx(np.deg2rad(-45.0), abs=XML_ATOL)
+    slide = named(model, mujoco.mjtObj.mjOBJ_JOINT, "slide")
+    expected = ctl.slide_start(np, shape, angle, idx.half_sizes, idx.palm_height, idx.gap)
+    assert q[model.jnt_qposadr[slide]] == pytest.approx(float(expected), abs=XML_ATOL)
+
+
+def test_exported_hand_simulates():
+    """Five one-block fingers close freely (longer fingers jam their tips on the ground)."""
+    cfg = load_config(overrides={"object.shape": "sphere"})
+    model = mujoco.MjModel.from_xml_string(hand_mjcf(cfg, from_fingers([[(0.07, 0.025)]] * 5)))
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    slide = model.jnt_qposadr[named(model, mujoco.mjtObj.mjOBJ_JOINT, "slide")]
+    lift = named(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "lift")
+    data.ctrl[:] = cfg.controller.joint_speed  # close every finger
+    data.ctrl[lift] = data.qpos[slide]  # hold the slide where it starts
+    for _ in range(300):
+        mujoco.mj_step(model, data)
+    assert np.all(np.isfinite(data.qpos))
+    hinge = named(model, mujoco.mjtObj.mjOBJ_JOINT, "hinge_0_0")
+    assert data.qpos[model.jnt_qposadr[hinge]] > np.deg2rad(-45.0) + 0.5  # it closed
+
+
+def test_finger_finger_pairs_of_deleted_blocks_go_too():
+    cfg = load_config(overrides={"physics.finger_finger_contacts": True})
+    model = mujoco.MjModel.from_xml_string(hand_mjcf(cfg, MIXED))
+    # MIXED has fingers at slots 0, 2, 3: neighbours (2, 3) have 1 x 2 block pairs
+    finger_pairs = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_PAIR, i)
+                    for i in range(model.npair)]
+    assert sorted(p for p in finger_pairs if p.startswith("finger_")) == [
+        "finger_2_0_3_0", "finger_2_0_3_1"]
+
+
+def test_a_batch_is_refused():
+    cfg = load_config()
+    with pytest.raises(ValueError, match="one genome"):
+        hand_mjcf(cfg, random_population(jax.random.key(0), cfg, 2))
