@@ -17,6 +17,7 @@ from mjx_gripper.config import Config, ObjectConfig
 from mjx_gripper.fitness import classify
 from mjx_gripper.mujoco_c import MujocoRollout
 from mjx_gripper.reference import load_reference_hands
+from mjx_gripper.scene import size_scale
 
 PERIOD = 0.009
 SIM_TIME = 3.6
@@ -38,7 +39,7 @@ def reference_classes(dt):
             n = len(e.angles)
             o = MujocoRollout(cfg)(np.stack([h.active] * n), np.stack([h.length] * n),
                                    np.stack([h.height] * n), np.deg2rad(e.angles),
-                                   np.zeros((n, 2)), np.ones(n))
+                                   np.zeros((n, 2)), np.full(n, size_scale(cfg)))
             for a, c in zip(e.angles, classify(o, cfg), strict=True):
                 out[f"{h.name}/{e.shape}/{e.size}/{a:g}"] = (int(c), e.outcome)
     return out

@@ -41,14 +41,15 @@ def bench_hands(cfg: Config, n: int, seed: int = 0):
 
 
 def bench_worlds(cfg: Config, n: int, seed: int = 0):
-    """Flat world arrays for n worlds: random hands, the training angles in turn."""
+    """Flat world arrays for n worlds (rollout.make_rollout's arguments): random hands, the
+    training angles in turn, the configured size and gap."""
     active, length, height = bench_hands(cfg, n, seed)
     angles = np.deg2rad(np.asarray(cfg.object.angles, np.float32))
     angle = angles[np.arange(n) % len(angles)]
-    from .scene import palm_gap
+    from .scene import palm_gap, size_scale
 
     return (active, length, height, angle.astype(np.float32), np.zeros((n, 2), np.float32),
-            np.ones(n, np.float32), np.full(n, palm_gap(cfg), np.float32))
+            np.full(n, size_scale(cfg), np.float32), np.full(n, palm_gap(cfg), np.float32))
 
 
 def _device_info():

@@ -88,11 +88,17 @@ class Evaluator:
     def worlds(self, active, length, height, angle, offset, scale, gap=None) -> Outcome:
         """Runs W independent worlds (flat arrays, see rollout.make_rollout); numpy Outcome.
 
-        `gap` (m, per world) defaults to this config's palm gap. On MJX with several local
+        `scale` is relative to the compiled object (`idx.half_sizes`: the large size for every
+        shape but the cylinder); `evaluate` converts the config's size into it. `gap` (m, per
+        world) defaults to this config's palm gap. On MJX with several local
         devices the worlds are sharded over them (padded to a multiple of the device count).
         """
         n = np.shape(active)[0]
         gap = np.full(n, self.idx.gap, np.float32) if gap is None else np.asarray(gap)
+        if self.idx.shape == "cylinder" and not np.allclose(scale, 1.0):
+            raise ValueError("the cylinder is a mesh whose size is fixed when the model is "
+                             "compiled: evaluate other cylinder sizes with an Evaluator built "
+                             "for that size (object.size)")
         if self.backend == "mujoco":
             return self._c(np.asarray(active, bool), np.asarray(length), np.asarray(height),
                            np.asarray(angle), np.asarray(offset), np.asarray(scale), gap)
@@ -117,8 +123,11 @@ class Evaluator:
         s = samples.num_samples
         flat = lambda x: np.repeat(np.asarray(x).reshape(p, 5, 3), s, axis=0)  # noqa: E731
         tile = lambda x: np.tile(np.asarray(x), (p,) + (1,) * (np.ndim(x) - 1))  # noqa: E731
+        from .scene import size_scale
+
         out = self.worlds(flat(active), flat(genomes.length), flat(genomes.height),
-                          tile(samples.angle), tile(samples.offset), tile(samples.scale))
+                          tile(samples.angle), tile(samples.offset),
+                          tile(samples.scale) * size_scale(self.cfg))
         out = Outcome(*(np.asarray(x).reshape(batch + (s,)) for x in out))
         return Evaluation(np.asarray(out.fitness, np.float32).mean(-1), out)
 

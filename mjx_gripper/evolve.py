@@ -212,51 +212,175 @@ def run(cfg: Config, run_dir: str | Path | None = None, resume: bool = False,
             evaluator.close()
 
 
+class RunSession:
+    """One run's host-side bookkeeping, driven one evaluation at a time.
+
+    `pending()` gives the population that needs evaluating next (generation 0's random hands, or
+    the next generation's children), `complete(evaluation)` records it (metrics row, best hands,
+    checkpoint, progress line), `finish()` writes the final files. `run` drives one session with
+    its own evaluator; `run_many` drives several with one batched evaluation per generation.
+    """
+
+    def __init__(self, cfg: Config, rd: RunDir, resume: bool, backend: str,
+                 progress: Callable[[str], None] = print):
+        self.cfg, self.rd, self.progress = cfg, rd, progress
+        self.num_generations = cfg.ga.num_generations
+        self.root = jax.random.key(cfg.run.seed)
+        self.vary_fn = jax.jit(partial(next_population, cfg=cfg))
+        self.ckpt_info = {"num_generations": self.num_generations, "seed": cfg.run.seed,
+                          "backend": backend}
+        self.timed: list[float] = []
+        self._children: Genome | None = None
+        self._start = 0.0
+        if resume:
+            self.state, _ = checkpoint.load(rd.checkpoint_dir)
+            rd.resume(self.state.generation, cfg)
+            self.rows = rd.read_metrics()
+            progress(f"resuming {rd.path} after generation {self.state.generation}")
+        else:
+            rd.start(cfg, make_meta(cfg, backend, device_name(backend, cfg)))
+            self.state, self.rows = None, []
+
+    @property
+    def done(self) -> bool:
+        return self.state is not None and self.state.generation >= self.num_generations - 1
+
+    def pending(self) -> Genome | None:
+        """The population to evaluate next, or None when the run is complete."""
+        if self.done:
+            return None
+        self._start = time.perf_counter()
+        if self.state is None:
+            self._children = jax.jit(random_population, static_argnums=(1, 2))(
+                generation_key(self.root, 0), self.cfg, self.cfg.ga.population_size)
+        else:
+            key = generation_key(self.root, self.state.generation + 1)
+            self._children = self.vary_fn(key, self.state.population, self.state.fitness)
+        return self._children
+
+    def complete(self, evaluation: Evaluation) -> None:
+        """Takes the evaluation of `pending()`'s population and records the generation."""
+        first = self.state is None
+        generation = 0 if first else self.state.generation + 1
+        self.state = _evaluated(self._children, evaluation, generation, self.state)
+        seconds = time.perf_counter() - self._start
+        self.rows.append(generation_metrics(self.state, seconds))
+        _record(self.rd, self.state, self.rows)
+        g = self.state.generation
+        if (g + 1) % self.cfg.run.checkpoint_every == 0 or g == self.num_generations - 1:
+            checkpoint.save(self.rd.checkpoint_dir, self.state, self.ckpt_info)
+        eta = None
+        if not first:
+            self.timed.append(seconds)
+            # The first step of a process compiles next_population: leave it out of the rate.
+            if len(self.timed) > 1:
+                eta = float(np.mean(self.timed[1:])) * (self.num_generations - 1 - g)
+        self.progress(progress_line(self.rows[-1], self.num_generations, eta))
+
+    def finish(self) -> EvolutionState:
+        _finish(self.rd, self.cfg, self.state, self.rows)
+        return self.state
+
+
 def _loop(cfg: Config, rd: RunDir, resume: bool, progress: Callable[[str], None],
           evaluator: Evaluator) -> EvolutionState:
-    num_generations = cfg.ga.num_generations
     samples = training_samples(cfg)
-    evaluate_fn = partial(evaluator.evaluate, samples=samples)
-    step = make_step(cfg, evaluate_fn)
-    root = jax.random.key(cfg.run.seed)
-    ckpt_info = {"num_generations": num_generations, "seed": cfg.run.seed,
-                 "backend": evaluator.backend}
-
-    def checkpoint_due(generation: int) -> bool:
-        return ((generation + 1) % cfg.run.checkpoint_every == 0
-                or generation == num_generations - 1)
-
-    if resume:
-        state, _ = checkpoint.load(rd.checkpoint_dir)
-        rd.resume(state.generation, cfg)
-        rows = rd.read_metrics()
-        progress(f"resuming {rd.path} after generation {state.generation}")
-    else:
-        rd.start(cfg, make_meta(cfg, evaluator.backend, device_name(evaluator.backend, cfg)))
-        start = time.perf_counter()
-        state = init_state(cfg, generation_key(root, 0), evaluate_fn)
-        rows = [generation_metrics(state, time.perf_counter() - start)]
-        _record(rd, state, rows)
-        if checkpoint_due(0):
-            checkpoint.save(rd.checkpoint_dir, state, ckpt_info)
-        progress(progress_line(rows[-1], num_generations, None))
-
-    timed: list[float] = []
-    while state.generation < num_generations - 1:
-        state, metrics = step(state, generation_key(root, state.generation + 1))
-        rows.append(metrics)
-        _record(rd, state, rows)
-        if checkpoint_due(state.generation):
-            checkpoint.save(rd.checkpoint_dir, state, ckpt_info)
-        timed.append(metrics["seconds"])
-        # The first step of a process compiles next_population: leave it out of the rate.
-        eta = (float(np.mean(timed[1:])) * (num_generations - 1 - state.generation)
-               if len(timed) > 1 else None)
-        progress(progress_line(metrics, num_generations, eta))
-    _finish(rd, cfg, state, rows)
-    return state
+    session = RunSession(cfg, rd, resume, evaluator.backend, progress)
+    while (population := session.pending()) is not None:
+        session.complete(evaluator.evaluate(population, samples))
+    return session.finish()
 
 
 def best_summary(state: EvolutionState) -> str:
     """'best fitness 41.20: 12 blocks, fingers [3, 2, 3, 2, 2]'."""
     return f"best fitness {float(state.best_fitness):.2f}: {describe(state.best)}"
+
+
+# ------------------------------------------------------- several runs in one evaluation
+
+
+def batch_compatible(cfgs: list[Config]) -> None:
+    """Raises ValueError unless the runs can share one compiled rollout: the same world,
+    physics, controller, fitness, shape and angles (sizes may differ, except for the cylinder,
+    whose mesh size is fixed at compile time)."""
+    base = cfgs[0]
+    for cfg in cfgs[1:]:
+        for section in ("world", "physics", "controller", "fitness"):
+            if getattr(cfg, section) != getattr(base, section):
+                raise ValueError(f"runs differ in [{section}]: they cannot share a rollout")
+        if (cfg.object.shape, cfg.object.angles) != (base.object.shape, base.object.angles):
+            raise ValueError("runs of different shapes or angles cannot share a rollout")
+        if cfg.object.shape == "cylinder" and cfg.object.size != base.object.size:
+            raise ValueError("cylinder runs of different sizes cannot share a rollout "
+                             "(the cylinder is a mesh, fixed at compile time)")
+
+
+def evaluate_many(evaluator: Evaluator, populations: list[Genome],
+                  cfgs: list[Config]) -> list[Evaluation]:
+    """Evaluates several runs' populations (each in its own config's training samples, size
+    and palm gap) in ONE call of the evaluator; returns one Evaluation per run.
+
+    Each world is independent of the others, so every run's numbers are those it gets alone
+    (tests/test_evolve_batch.py checks this bit for bit).
+    """
+    from mjx_gripper.scene import palm_gap, size_scale
+
+    parts, shapes = [], []
+    for pop, cfg in zip(populations, cfgs, strict=True):
+        samples = training_samples(cfg)
+        p, s = pop.active.shape[0], samples.num_samples
+
+        def rep(x, s=s):
+            return np.repeat(np.asarray(x), s, axis=0)
+
+        def tile(x, p=p):
+            return np.tile(np.asarray(x), (p,) + (1,) * (np.ndim(x) - 1))
+
+        scale = size_scale(cfg)  # all sizes share the compiled (large) object
+        parts.append((rep(pop.active), rep(pop.length), rep(pop.height), tile(samples.angle),
+                      tile(samples.offset), tile(samples.scale) * scale,
+                      np.full(p * s, palm_gap(cfg), np.float32)))
+        shapes.append((p, s))
+    out = evaluator.worlds(*(np.concatenate(cols) for cols in zip(*parts, strict=True)))
+    results, at = [], 0
+    for p, s in shapes:
+        o = Outcome(*(np.asarray(x)[at:at + p * s].reshape(p, s) for x in out))
+        results.append(Evaluation(np.asarray(o.fitness, np.float32).mean(-1), o))
+        at += p * s
+    return results
+
+
+def run_many(cfgs: list[Config], run_dirs: list[str | Path] | None = None, resume: bool = False,
+             progress: Callable[[str], None] = print, evaluator: Evaluator | None = None
+             ) -> list[tuple[EvolutionState, Path]]:
+    """Evolves several runs (seeds, sizes of one shape) in lock-step, one batched evaluation
+    per generation: fills a GPU that one population (400 worlds) leaves nearly idle.
+
+    Each run writes its own run directory, exactly as `run` would; runs may be at different
+    generations when resumed.
+    """
+    batch_compatible(cfgs)
+    run_dirs = run_dirs or [default_run_dir(c) for c in cfgs]
+    rds = [RunDir(p) for p in run_dirs]
+    own_evaluator = evaluator is None
+    evaluator = Evaluator(cfgs[0]) if own_evaluator else evaluator
+    try:
+        sessions = []
+        for cfg, rd in zip(cfgs, rds, strict=True):
+            info = checkpoint.read_info(rd.checkpoint_dir)
+            go_on = resume and bool(info)
+            check_run_dir(rd, cfg, go_on, info)
+            label = f"{cfg.object.shape}-{cfg.object.size} seed {cfg.run.seed}"
+            sessions.append(RunSession(cfg, rd, go_on, evaluator.backend,
+                                       lambda line, label=label: progress(f"[{label}] {line}")))
+        while True:
+            live = [(s, pop) for s in sessions if (pop := s.pending()) is not None]
+            if not live:
+                break
+            evals = evaluate_many(evaluator, [p for _, p in live], [s.cfg for s, _ in live])
+            for (session, _), ev in zip(live, evals, strict=True):
+                session.complete(ev)
+        return [(s.finish(), s.rd.path) for s in sessions]
+    finally:
+        if own_evaluator:
+            evaluator.close()

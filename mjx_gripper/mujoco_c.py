@@ -62,7 +62,7 @@ def build_hand_model_c(cfg: Config, active, length, height) -> tuple[mujoco.MjMo
     spec = build_spec(cfg, (active, length, height))
     _add_touch_sensors(spec, np.asarray(active, bool))
     m = spec.compile()
-    return m, _index(m, cfg)
+    return m, _index(m, cfg, cfg.object.size)
 
 
 class MujocoRollout:
@@ -156,6 +156,7 @@ class MujocoRollout:
                          for i in range(m.nsensor))])
         flat_active = active.reshape(n_world, -1)
         control = np.zeros((n_world, n_sub, m.nu))
+        warm = np.zeros((n_world, m.nv))
         out_state = np.empty((n_world, n_sub, nstate))
         out_sensor = np.empty((n_world, n_sub, m.nsensordata))
 
@@ -188,8 +189,12 @@ class MujocoRollout:
             control[:, :, idx.slide_actuator] = slide_target[:, None]
             if record is not None:
                 record.append((state.copy(), control[:, 0].copy()))
+            # An explicit (cold) warm start per world: otherwise each world would start its
+            # solver from whatever world its thread ran last, and results would depend on the
+            # batch's make-up and the thread schedule.
             self._pool.rollout(models, datas, state, control, nstep=n_sub,
-                               state=out_state, sensordata=out_sensor, skip_checks=True)
+                               initial_warmstart=warm, state=out_state, sensordata=out_sensor,
+                               skip_checks=True)
             q = out_state[:, :, qadr:qadr + m.nq]
             z, dist, on_ground = measure(q)
             live = (script.phase == ctl.CLOSE)

@@ -91,11 +91,27 @@ def palm_gap(cfg: Config) -> float:
     return max(cfg.world.gap_min, cfg.world.gap_factor * width)
 
 
+def compiled_size(cfg: Config) -> str:
+    """The object size a superset model is compiled with: 'large' for every shape but the
+    cylinder (a mesh, whose size MJX cannot change at run time). Other sizes are the compiled
+    object scaled through batchable fields, so one compiled rollout serves all three sizes and
+    a run's numbers do not depend on whether it was batched with other sizes."""
+    return cfg.object.size if cfg.object.shape == "cylinder" else "large"
+
+
+def size_scale(cfg: Config) -> float:
+    """Scale that turns the compiled object into the configured size."""
+    return SIZE_FACTOR[cfg.object.size] / SIZE_FACTOR[compiled_size(cfg)]
+
+
 def palm_start_height(cfg: Config) -> float:
-    """Reference height of the palm's underside (slide at 0): gap above the object's tallest
-    pose (upright); a sample whose top is lower starts the slide lower by the difference."""
-    h = object_half_sizes(cfg.object.shape, cfg.object.size)
-    return float(object_top(np, cfg.object.shape, h, np.float64(0.0))) + palm_gap(cfg)
+    """Reference height of the palm's underside (slide at 0), the same for every size of a
+    shape: the gap above the compiled object standing upright. A sample starts the slide at
+    `controller.slide_start`, so the palm is `palm_gap` above the object's top in its pose."""
+    size = compiled_size(cfg)
+    h = object_half_sizes(cfg.object.shape, size)
+    gap = max(cfg.world.gap_min, cfg.world.gap_factor * 2 * h[0])
+    return float(object_top(np, cfg.object.shape, h, np.float64(0.0))) + gap
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,9 +139,10 @@ class SceneIndex:
     pair_object_palm: int
     pair_object_block: np.ndarray  # int[5, 3]
     pair_block_ground: np.ndarray  # int[5, 3], -1 if block-ground contacts are off
-    palm_height: float  # m, palm underside with the slide at 0 (upright object)
-    gap: float  # m, palm underside above the object top at the start
-    half_sizes: np.ndarray  # float[3], object half extents at scale 1 (fitness.lowest_point)
+    palm_height: float  # m, palm underside with the slide at 0 (same for all sizes)
+    gap: float  # m, palm underside above the object top at the start (configured size)
+    half_sizes: np.ndarray  # float[3], m, the model's object half extents: scale 1 in a world
+    # means this object (fitness.lowest_point)
 
 
 def _prism(sides: int, radius: float, half_height: float) -> np.ndarray:
@@ -141,9 +158,12 @@ def _slot_quat(s: int) -> np.ndarray:
     return np.array([np.cos(phi / 2), 0.0, 0.0, np.sin(phi / 2)])
 
 
-def _add_object(spec: mujoco.MjSpec, cfg: Config, z0: float) -> mujoco.MjsBody:
-    shape, size = cfg.object.shape, cfg.object.size
+def _add_object(spec: mujoco.MjSpec, cfg: Config, size: str) -> mujoco.MjsBody:
+    from .fitness import lowest_point
+
+    shape = cfg.object.shape
     h = object_half_sizes(shape, size)
+    z0 = -float(lowest_point(np, shape, 0.0, np.array([0.0, 0.0, 1.0]), h))
     body = spec.worldbody.add_body(name="object", pos=[PARK_XY[0], PARK_XY[1], z0])
     body.add_freejoint(name="object")
     kw = dict(name="object", mass=cfg.world.object_mass, contype=0, conaffinity=0,
@@ -248,8 +268,7 @@ def build_spec(cfg: Config, hand=None) -> mujoco.MjSpec:
     act.set_to_position(kp=c.slide_kp, kv=c.slide_kv)
     act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
 
-    z_obj = -_lowest_offset(cfg)
-    _add_object(spec, cfg, z_obj)
+    _add_object(spec, cfg, object_size(cfg, hand))
 
     def pair(name, g1, g2):
         spec.add_pair(name=name, geomname1=g1, geomname2=g2, condim=p.condim,
@@ -275,29 +294,27 @@ def build_spec(cfg: Config, hand=None) -> mujoco.MjSpec:
     return spec
 
 
-def _lowest_offset(cfg: Config) -> float:
-    """Lowest point of the upright object relative to its centre (negative), m."""
-    from .fitness import lowest_point
-
-    h = object_half_sizes(cfg.object.shape, cfg.object.size)
-    return float(lowest_point(np, cfg.object.shape, 0.0, np.array([0.0, 0.0, 1.0]), h))
+def object_size(cfg: Config, hand=None) -> str:
+    """Size the object is built at: the compiled size for the superset, the configured size
+    for a hand-only model (a standalone hand: what you see is what it grasps)."""
+    return compiled_size(cfg) if hand is None else cfg.object.size
 
 
 @functools.lru_cache(maxsize=16)
 def build_model(cfg: Config) -> tuple[mujoco.MjModel, SceneIndex]:
     """Compiles the superset scene; returns the MjModel and its static indices (cached)."""
     m = build_spec(cfg).compile()
-    return m, _index(m, cfg)
+    return m, _index(m, cfg, compiled_size(cfg))
 
 
 def build_hand_model(cfg: Config, active, length, height) -> tuple[mujoco.MjModel, SceneIndex]:
     """A model holding only the hand's active blocks (no parked ones); indices of absent
     blocks are -1."""
     m = build_spec(cfg, (active, length, height)).compile()
-    return m, _index(m, cfg)
+    return m, _index(m, cfg, cfg.object.size)
 
 
-def _index(m: mujoco.MjModel, cfg: Config) -> SceneIndex:
+def _index(m: mujoco.MjModel, cfg: Config, size: str) -> SceneIndex:
     def mid(kind, name):
         return mujoco.mj_name2id(m, kind, name)
 
@@ -338,5 +355,5 @@ def _index(m: mujoco.MjModel, cfg: Config) -> SceneIndex:
         pair_block_ground=np.vectorize(lambda sd: pairs.get(f"block_ground_{sd}", -1))(blocks),
         palm_height=palm_start_height(cfg),
         gap=palm_gap(cfg),
-        half_sizes=object_half_sizes(cfg.object.shape, cfg.object.size),
+        half_sizes=object_half_sizes(cfg.object.shape, size),
     )

@@ -11,6 +11,7 @@ from mjx_gripper.config import SHAPES, Config, ObjectConfig
 from mjx_gripper.fitness import CLASS_NAMES, classify
 from mjx_gripper.mujoco_c import MujocoRollout
 from mjx_gripper.reference import load_reference_hands
+from mjx_gripper.scene import size_scale
 
 HANDS = load_reference_hands()
 
@@ -36,7 +37,8 @@ def test_reference_hands(shape_size):
     n = len(items)
     out = roll(np.stack([h.active for h, _, _ in items]), np.stack([h.length for h, _, _ in items]),
                np.stack([h.height for h, _, _ in items]),
-               np.deg2rad([a for _, a, _ in items]), np.zeros((n, 2)), np.ones(n))
+               np.deg2rad([a for _, a, _ in items]), np.zeros((n, 2)),
+               np.full(n, size_scale(cfg)))
     classes = classify(out, cfg)
     got = [CLASS_NAMES[int(c)] for c in classes]
     for (h, a, expect), g, i in zip(items, got, range(n), strict=True):
@@ -70,8 +72,10 @@ def test_object_alone_stays_put(shape):
     h = HANDS["empty"]
     record = []
     angles = np.deg2rad([0.0, 90.0])
-    roll.simulate([roll.hand_model(h.active, h.length, h.height, 1.0)] * 2, roll.idx,
-                  np.stack([h.active] * 2), angles, np.zeros((2, 2)), np.ones(2), record=record)
+    k = size_scale(cfg)
+    roll.simulate([roll.hand_model(h.active, h.length, h.height, k)] * 2, roll.idx,
+                  np.stack([h.active] * 2), angles, np.zeros((2, 2)), np.full(2, k),
+                  record=record)
     qadr, oq = 1, roll.idx.object_qpos
     start = record[1][0][:, qadr + oq:qadr + oq + 7]  # just after it appeared
     end = record[-1][0][:, qadr + oq:qadr + oq + 7]

@@ -1,10 +1,9 @@
 """A hand as a standalone MJCF file (SPEC 'Figures users expect': the best hand and its MJCF).
 
-The superset scene (`scene.build_spec`) is edited down to one hand: the inactive blocks' bodies
-(with their joints and geoms), actuators and contact pairs are deleted, and each active block gets
-the genome's sizes, the same numbers `model.hand_fields` writes into the batched model: geom half
-size (h/2, w/2, l/2) at (-h/2, 0, -l/2) in the block's frame, a child block hinged at
-(0, 0, -parent length). The object is placed in training sample 0's pose, and a keyframe "start"
+`scene.build_spec(cfg, hand)` builds the scene with only the genome's active blocks, at its
+sizes: the same numbers `model.hand_fields` writes into the batched superset (geom half size
+(h/2, w/2, l/2) at (-h/2, 0, -l/2) in the block's frame, a child block hinged at
+(0, 0, -parent length)). The object is placed in training sample 0's pose, and a keyframe "start"
 holds the script's start configuration (palm hinges open, slide at sample 0's start height).
 """
 
@@ -17,54 +16,33 @@ from mjx_gripper import controller as ctl
 from mjx_gripper.config import Config
 from mjx_gripper.genome import Genome, canonicalize
 from mjx_gripper.samples import training_samples
-from mjx_gripper.scene import build_model, build_spec
+from mjx_gripper.scene import build_spec, object_half_sizes, palm_gap, palm_start_height
 from mjx_gripper.types import MAX_DEPTH, N_SLOTS
 
 
 def hand_spec(cfg: Config, genome: Genome) -> mujoco.MjSpec:
-    """The superset spec cut down to `genome`'s blocks, sized by it, object in sample 0's pose."""
+    """The scene with only `genome`'s blocks, sized by it, object (configured size) in sample
+    0's pose."""
     g = canonicalize(genome)
     active = np.asarray(g.active, bool)
     if active.shape != (N_SLOTS, MAX_DEPTH):
         raise ValueError(f"hand_spec takes one genome [{N_SLOTS}, {MAX_DEPTH}], got "
                          f"{active.shape}")
-    length = np.asarray(g.length, np.float64)
-    height = np.asarray(g.height, np.float64)
-    spec = build_spec(cfg)
+    hand = (active, np.asarray(g.length, np.float64), np.asarray(g.height, np.float64))
+    spec = build_spec(cfg, hand)
     spec.modelname = f"mjx_gripper_hand_{cfg.object.shape}_{cfg.object.size}"
-    half_w = cfg.world.block_width / 2
-    for s in range(N_SLOTS):
-        for d in range(MAX_DEPTH):
-            name = f"{s}_{d}"
-            if active[s, d]:
-                geom = spec.geom(f"block_{name}")
-                geom.size = [height[s, d] / 2, half_w, length[s, d] / 2]
-                geom.pos = [-height[s, d] / 2, 0.0, -length[s, d] / 2]
-                if d > 0:
-                    spec.body(f"block_{name}").pos = [0.0, 0.0, -length[s, d - 1]]
-                continue
-            for element in (spec.actuator(f"servo_{name}"), spec.pair(f"object_block_{name}"),
-                            spec.pair(f"block_ground_{name}")):
-                if element is not None:
-                    spec.delete(element)
-        depth = int(active[s].sum())
-        if depth < MAX_DEPTH:  # deleting the first inactive block takes the rest of the chain
-            spec.delete(spec.body(f"block_{s}_{depth}"))
-    for pair in list(spec.pairs):  # finger-finger pairs of deleted blocks, if configured
-        if spec.geom(pair.geomname1) is None or spec.geom(pair.geomname2) is None:
-            spec.delete(pair)
     _place_object(spec, cfg)
     return spec
 
 
 def _sample0(cfg: Config):
-    """(object qpos[7], slide start) of training sample 0."""
-    _, idx = build_model(cfg)
+    """(object qpos[7], slide start) of training sample 0, for the configured size."""
     samples = training_samples(cfg)
     angle = np.float64(samples.angle[0])
-    half = idx.half_sizes * float(samples.scale[0])
-    pose = ctl.object_pose(np, idx.shape, angle, np.asarray(samples.offset[0], np.float64), half)
-    slide0 = ctl.slide_start(np, idx.shape, angle, half, idx.palm_height, idx.gap)
+    shape = cfg.object.shape
+    half = object_half_sizes(shape, cfg.object.size) * float(samples.scale[0])
+    pose = ctl.object_pose(np, shape, angle, np.asarray(samples.offset[0], np.float64), half)
+    slide0 = ctl.slide_start(np, shape, angle, half, palm_start_height(cfg), palm_gap(cfg))
     return pose, float(slide0)
 
 
