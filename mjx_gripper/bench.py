@@ -189,3 +189,41 @@ def _table(r: dict) -> str:
     if r["speedup_vs_peer"]:
         lines.append(f"best MJX / MuJoCo C peer: {r['speedup_vs_peer']:.2f}x")
     return "\n".join(lines)
+
+
+DEFAULT_BATCHES = (400, 4000, 16000)
+
+
+def add_arguments(p) -> None:
+    """The `bench` subcommand's options."""
+    from .config import BACKENDS, SHAPES, SIZES  # noqa: F401 (BACKENDS kept for symmetry)
+
+    p.add_argument("--object", choices=SHAPES, default="capsule",
+                   help="object shape (default capsule: 4 samples, as most thesis runs)")
+    p.add_argument("--size", choices=SIZES, default="large", help="object size (default large)")
+    p.add_argument("--batches", default=",".join(map(str, DEFAULT_BATCHES)), metavar="W,W,..",
+                   help="MJX batch sizes in worlds (hands x samples); default "
+                        f"{','.join(map(str, DEFAULT_BATCHES))} (400 = one population)")
+    p.add_argument("--steps", type=int, default=600, metavar="N",
+                   help="physics steps per run (default 600: past the first contacts, so the "
+                        "contact phase is measured; per-step rates scale to 4000)")
+    p.add_argument("--peer", type=int, default=400, metavar="W",
+                   help="worlds for the MuJoCo C peer on all cores (0: skip; default 400)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="config override, repeatable (e.g. physics.iterations=10)")
+    p.add_argument("--out", metavar="DIR", help=f"results folder (default {RESULTS_DIR})")
+
+
+def main(args) -> int:
+    """Runs `make bench` from parsed arguments."""
+    from .config import load_config
+
+    overrides = {"object.shape": args.object, "object.size": args.size}
+    for item in args.sets:
+        key, _, value = item.partition("=")
+        overrides[key] = value
+    cfg = load_config(overrides=overrides)
+    batches = tuple(int(x) for x in str(args.batches).split(",") if x)
+    run_bench(cfg, batch_sizes=batches, num_steps=args.steps, peer_worlds=args.peer,
+              out_dir=args.out)
+    return 0
