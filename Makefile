@@ -50,3 +50,35 @@ test: $(VENV)/.installed
 	JAX_PLATFORMS=cpu $(VENV)/bin/pytest -q
 
 .PHONY: evolve test
+
+# ---- judging evolved hands (robustness, sweeps, report, picture; README.md)
+#   make robustness                              the five robustness scenarios on the best hand
+#                                                of RUN (default: make evolve's run directory)
+#   make robustness RUN=runs/box-large/seed-3 TRIALS=20
+#   make sweep                                   small grid: medium sphere + capsule x 2 seeds
+#   make sweep SWEEP_OBJECTS="capsule cylinder box sphere" SWEEP_SIZES="small medium large" \
+#        SEEDS=10 SWEEP_ARGS=--thesis BACKEND=mjx            the thesis's 120 hands, on a GPU
+#   make report SWEEP=runs/sweep                 judge a sweep's hands: figures + report.md
+#   make render RUN=runs/sphere-medium/seed-0    RUN/plots/hand.png (+ hand_filmstrip.png)
+RUN ?= runs/$(OBJECT)-$(SIZE)/seed-$(SEED)
+TRIALS ?= 100
+SWEEP_OBJECTS ?= sphere capsule
+SWEEP_SIZES ?= medium
+SEEDS ?= 2
+SWEEP ?= runs/sweep
+SWEEP_ARGS ?=
+
+robustness: $(VENV)/.installed
+	$(VENV)/bin/mjx-gripper robustness --run $(RUN) --trials $(TRIALS) $(ARGS)
+
+sweep: $(VENV)/.installed
+	$(VENV)/bin/mjx-gripper sweep --objects $(SWEEP_OBJECTS) --sizes $(SWEEP_SIZES) \
+		--seeds $(SEEDS) --backend $(BACKEND) --out $(SWEEP) $(SWEEP_ARGS)
+
+report: $(VENV)/.installed
+	$(VENV)/bin/mjx-gripper report --sweep $(SWEEP)
+
+render: $(VENV)/.installed
+	$(VENV)/bin/mjx-gripper render --run $(RUN) $(ARGS)
+
+.PHONY: robustness sweep report render

@@ -209,6 +209,190 @@ def evolve_command(args: argparse.Namespace) -> int:
     return 0
 
 
+# ------------------------------------------- judging: robustness, sweep, report, render
+
+
+def _run_dir_problem(run_dir: Path) -> str | None:
+    """Why `run_dir` is not a usable run directory (no jax import), or None."""
+    for name in ("config.toml", "best_genome.json"):
+        if not (run_dir / name).exists():
+            return (f"{run_dir}: no {name}; expected a run directory "
+                    "(e.g. runs/sphere-medium/seed-0)")
+    try:
+        load_config(run_dir / "config.toml")
+    except ConfigError as e:
+        return f"{run_dir / 'config.toml'}: {e}"
+    return None
+
+
+def add_robustness_arguments(p: argparse.ArgumentParser) -> None:
+    from mjx_gripper.scenarios import DEFAULT_TRIALS, SCENARIOS
+
+    p.add_argument("--run", required=True, metavar="DIR", help="run directory whose best hand "
+                   "(best_genome.json) is tested, in its config (config.toml)")
+    p.add_argument("--trials", type=int, default=DEFAULT_TRIALS, metavar="N",
+                   help=f"trials per angle, random angles, and sizes (default {DEFAULT_TRIALS}, "
+                        "the thesis's)")
+    p.add_argument("--backend", choices=BACKENDS, help="simulator (default: the run's)")
+    p.add_argument("--seed", type=int, default=0, metavar="K", help="noise seed (default 0)")
+    p.add_argument("--scenarios", nargs="+", choices=SCENARIOS, default=list(SCENARIOS),
+                   metavar="NAME", help=f"which scenarios (default all: {', '.join(SCENARIOS)})")
+    p.add_argument("--steps", type=int, metavar="N",
+                   help="physics steps per trial (default: the run's world.num_steps)")
+
+
+@command("robustness", "test a run's best hand in the thesis's five robustness scenarios "
+         "(writes RUN/robustness/)", add_robustness_arguments)
+def robustness_command(args: argparse.Namespace) -> int:
+    """`mjx-gripper robustness --run DIR`: scenarios.run_robustness."""
+    prog = "mjx-gripper robustness"
+    run_dir = Path(args.run)
+    problem = _run_dir_problem(run_dir)
+    if problem:
+        return fail(prog, problem)
+    if args.trials < 1:
+        return fail(prog, f"--trials {args.trials}: must be >= 1")
+    overrides = {}
+    if args.steps is not None:
+        try:
+            load_config(run_dir / "config.toml", {"world.num_steps": args.steps})
+        except ConfigError as e:
+            return fail(prog, str(e))
+        overrides["world.num_steps"] = args.steps
+    with quiet_imports():
+        import mujoco.mjx  # noqa: F401  (see quiet_imports)
+
+        from mjx_gripper.scenarios import ROBUSTNESS_DIR, run_robustness
+    run_robustness(run_dir, trials=args.trials, backend=args.backend, seed=args.seed,
+                   scenarios=args.scenarios, overrides=overrides, progress=say)
+    say(f"wrote {run_dir / ROBUSTNESS_DIR}")
+    return 0
+
+
+def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
+    from mjx_gripper.sweep import DEFAULT_BUDGET, DEFAULT_OBJECTS, DEFAULT_OUT, DEFAULT_SEEDS
+
+    budget = ", ".join(f"{k}={v}" for k, v in DEFAULT_BUDGET.items())
+    p.add_argument("--objects", nargs="+", choices=SHAPES, default=list(DEFAULT_OBJECTS),
+                   metavar="SHAPE", help=f"objects (default {' '.join(DEFAULT_OBJECTS)}; "
+                                         f"any of {', '.join(SHAPES)})")
+    p.add_argument("--sizes", nargs="+", choices=SIZES, default=["medium"], metavar="SIZE",
+                   help=f"sizes (default medium; any of {', '.join(SIZES)})")
+    p.add_argument("--seeds", type=int, default=DEFAULT_SEEDS, metavar="N",
+                   help=f"seeds 0..N-1 per object and size (default {DEFAULT_SEEDS}; thesis 10)")
+    p.add_argument("--generations", metavar="N", help="ga.num_generations of every run")
+    p.add_argument("--population", metavar="N", help="ga.population_size of every run")
+    p.add_argument("--steps", metavar="N", help="world.num_steps of every run")
+    p.add_argument("--thesis", action="store_true",
+                   help="start from the thesis's budget (100 hands x 250 generations x 4000 "
+                        f"steps) instead of the small default ({budget})")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override any config field of every run; repeatable")
+    p.add_argument("--config", metavar="PATH", help="base TOML config (default "
+                                                    "configs/default.toml)")
+    p.add_argument("--backend", choices=BACKENDS, help="simulator (default: the config's)")
+    p.add_argument("--robustness", type=int, default=0, metavar="TRIALS",
+                   help="also run the robustness scenarios on every best hand with this many "
+                        "trials (default 0: no)")
+    p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
+                   help=f"sweep directory (default {DEFAULT_OUT})")
+
+
+@command("sweep", "evolve every object x size x seed into one sweep directory, then report",
+         add_sweep_arguments)
+def sweep_command(args: argparse.Namespace) -> int:
+    """`mjx-gripper sweep`: sweep.run_sweep (finished runs are skipped, partial ones resumed)."""
+    from mjx_gripper.sweep import DEFAULT_BUDGET, THESIS_BUDGET, seed_list, sweep_configs
+
+    prog = "mjx-gripper sweep"
+    overrides: dict[str, Any] = dict(THESIS_BUDGET if args.thesis else DEFAULT_BUDGET)
+    for option, field in (("generations", "ga.num_generations"),
+                          ("population", "ga.population_size"), ("steps", "world.num_steps")):
+        if getattr(args, option) is not None:
+            overrides[field] = getattr(args, option)
+    try:
+        overrides.update(parse_sets(args.sets))
+        seeds = seed_list(args.seeds)
+        sweep_configs(args.objects, args.sizes, seeds, overrides, Path(args.out), args.backend,
+                      args.config)  # validates every run's config before jax loads
+    except (ConfigError, UsageError, ValueError) as e:
+        return fail(prog, str(e))
+    with quiet_imports():
+        import mujoco.mjx  # noqa: F401  (see quiet_imports)
+
+        from mjx_gripper.io.run_dir import RunDirError
+        from mjx_gripper.sweep import SweepError, run_sweep
+    try:
+        result = run_sweep(args.objects, args.sizes, seeds, overrides, args.out, args.backend,
+                           args.config, robustness_trials=args.robustness, progress=say)
+    except (SweepError, RunDirError) as e:
+        return fail(prog, str(e))
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; the same command continues the sweep in {args.out}",
+              file=sys.stderr)
+        return 130
+    say(f"wrote {result.report}")
+    return 0
+
+
+def add_report_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sweep", required=True, metavar="DIR",
+                   help="sweep directory (holding <shape>-<size>/seed-<k>/ run directories)")
+    p.add_argument("--backend", choices=BACKENDS,
+                   help="simulator for judging the hands (default: each run's)")
+
+
+@command("report", "judge a sweep's best hands and write its figures and report.md",
+         add_report_arguments)
+def report_command(args: argparse.Namespace) -> int:
+    """`mjx-gripper report --sweep DIR`: report.write_report."""
+    prog = "mjx-gripper report"
+    if not Path(args.sweep).is_dir():
+        return fail(prog, f"{args.sweep}: no such directory")
+    with quiet_imports():
+        import mujoco.mjx  # noqa: F401  (see quiet_imports)
+
+        from mjx_gripper.report import write_report
+    try:
+        path = write_report(args.sweep, backend=args.backend, progress=say)
+    except FileNotFoundError as e:
+        return fail(prog, str(e))
+    say(f"wrote {path}")
+    return 0
+
+
+def add_render_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--run", required=True, metavar="DIR", help="run directory")
+    p.add_argument("--out", metavar="PNG",
+                   help="picture to write (default RUN/plots/hand.png; the filmstrip goes "
+                        "beside it as <name>_filmstrip.png)")
+    p.add_argument("--angle", type=float, metavar="DEG",
+                   help="object angle about x (default: training sample 0)")
+    p.add_argument("--no-filmstrip", action="store_true", help="only the mid-grasp picture")
+
+
+@command("render", "draw a run's best hand mid-grasp (PNG, offscreen OpenGL)",
+         add_render_arguments)
+def render_command(args: argparse.Namespace) -> int:
+    """`mjx-gripper render --run DIR`: render.render_run."""
+    prog = "mjx-gripper render"
+    run_dir = Path(args.run)
+    problem = _run_dir_problem(run_dir)
+    if problem:
+        return fail(prog, problem)
+    from mjx_gripper.render import render_run
+
+    try:
+        written = render_run(run_dir, args.out, filmstrip=not args.no_filmstrip,
+                             angle_deg=args.angle)
+    except RuntimeError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 1
+    for path in written:
+        say(f"wrote {path}")
+    return 0
+
+
 # -------------------------------------------------------------------------------- main
 
 

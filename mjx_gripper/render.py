@@ -1,0 +1,330 @@
+"""A picture of the best hand (SPEC 'Figures users expect': "a picture of the best hand").
+
+The hand is simulated alone in MuJoCo C (the model holding only its active blocks,
+`mujoco_c.build_hand_model_c`, and the thesis's script, `MujocoRollout.simulate`, recording the
+physics state every control period) and drawn with MuJoCo's offscreen renderer
+(`mujoco.Renderer`) from a camera looking at the hand and the object:
+
+- `hand.png`: one frame mid-grasp, during the lift (60% of the way through it);
+- `hand_filmstrip.png`: four panels: the object appears under the open hand, first contact
+  (or the lift's start if no block touches it), mid-lift, the end.
+
+The drawing model is the same scene with a chequered floor and softer lights added; those
+change no physics, so the recorded states apply to it unchanged.
+
+OpenGL: MuJoCo picks its GL back end (`MUJOCO_GL`) once, when `mujoco` is first imported, and a
+process that has imported it cannot switch. `render_run` therefore draws in a fresh Python
+process (`python -m mjx_gripper.render`), trying `MUJOCO_GL=egl` first (headless; Mesa's
+software EGL works on a CPU-only machine) and then `osmesa` (needs the system's libOSMesa,
+Debian package libosmesa6). A `MUJOCO_GL` already set in the environment is tried first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+GL_BACKENDS = ("egl", "osmesa")
+EXIT_NO_GL = 3  # the child's exit status when it cannot make an OpenGL context
+WIDTH, HEIGHT = 640, 480  # px, the scene's offscreen buffer (scene.build_spec)
+MID_LIFT = 0.6  # the main frame: this far through the lift
+
+
+def render_run(run_dir: str | Path, out: str | Path | None = None, filmstrip: bool = True,
+               angle_deg: float | None = None, timeout: float = 600.0) -> list[Path]:
+    """Renders a run's best hand mid-grasp (default run_dir/plots/hand.png, and
+    hand_filmstrip.png beside it); returns the PNGs written.
+
+    Runs in a child process with MUJOCO_GL set (module doc); raises RuntimeError with each
+    back end's error if none can draw.
+    """
+    from .scenarios import load_run
+
+    run_dir = Path(run_dir)
+    load_run(run_dir)  # a missing or broken run directory fails here, not in the child
+    out = Path(out) if out is not None else run_dir / "plots" / "hand.png"
+    cmd = [sys.executable, "-m", "mjx_gripper.render", "--run", str(run_dir), "--out", str(out)]
+    if not filmstrip:
+        cmd.append("--no-filmstrip")
+    if angle_deg is not None:
+        cmd += ["--angle", repr(float(angle_deg))]
+    tried = []
+    preset = os.environ.get("MUJOCO_GL", "").strip().lower()
+    backends = ([preset] if preset else []) + [b for b in GL_BACKENDS if b != preset]
+    for gl in backends:
+        env = {**os.environ, "MUJOCO_GL": gl, "PYOPENGL_PLATFORM": gl}
+        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+        if proc.returncode == 0:
+            return [Path(line.removeprefix("wrote ").strip())
+                    for line in proc.stdout.splitlines() if line.startswith("wrote ")]
+        tail = (proc.stderr.strip().splitlines() or ["(no error output)"])[-1]
+        if proc.returncode != EXIT_NO_GL:  # not a GL problem: another back end won't help
+            raise RuntimeError(f"rendering {run_dir} failed (MUJOCO_GL={gl}): {tail}")
+        tried.append(f"MUJOCO_GL={gl}: {tail}")
+    raise RuntimeError("could not render offscreen; " + "; ".join(tried) +
+                       " (for osmesa install Debian's libosmesa6)")
+
+
+def filmstrip_path(out: str | Path) -> Path:
+    """hand.png -> hand_filmstrip.png."""
+    out = Path(out)
+    return out.with_name(out.stem + "_filmstrip" + out.suffix)
+
+
+# ------------------------------------------------------------ in-process (GL already chosen)
+
+
+def simulate_hand(cfg, genome, angle: float, offset=(0.0, 0.0)) -> dict[str, Any]:
+    """One hand in one sample on MuJoCo C, recorded every control period.
+
+    The model holds only the hand's active blocks (`mujoco_c.build_hand_model_c`); a hand
+    with no block at all runs on the superset with every block parked (the model the
+    evolution evaluated), since the reduced model of an empty hand has no contact sensors.
+
+    Returns dict: model (the simulated MjModel), idx, reduced (bool, the hand-only model),
+    states float64[K, nstate] (full physics), times float[K] s, outcome (Outcome, [1]).
+    """
+    from .mujoco_c import MujocoRollout, build_hand_model_c
+
+    active = np.asarray(genome.active, bool)
+    length = np.asarray(genome.length, np.float64)
+    height = np.asarray(genome.height, np.float64)
+    roll = MujocoRollout(cfg, num_threads=1)
+    reduced = bool(active.any())
+    if reduced:
+        model, idx = build_hand_model_c(cfg, active, length, height)
+    else:
+        model, idx = roll.hand_model(active, length, height, np.float32(1.0)), roll.idx
+    record: list = []
+    try:
+        outcome = roll.simulate([model], idx, active[None], np.array([angle]),
+                                np.asarray(offset, np.float64).reshape(1, 2), np.ones(1),
+                                record=record)
+    finally:
+        roll.close()
+    states = np.stack([s[0] for s, _ in record])
+    dt = cfg.controller.control_substeps * cfg.world.timestep
+    return {"model": model, "idx": idx, "reduced": reduced, "states": states,
+            "times": np.arange(len(record)) * dt, "outcome": outcome}
+
+
+def key_frames(sim: dict[str, Any], cfg) -> dict[str, int]:
+    """Control periods to draw: appear, contact, mid_lift, end (indices into sim['states'])."""
+    times, out = sim["times"], sim["outcome"]
+    last = len(times) - 1
+    end_t = times[-1]
+
+    def at(t: float) -> int:
+        return int(np.clip(np.searchsorted(times, t), 0, last))
+
+    lift = float(out.lift_time[0])
+    touch = float(out.touch_time[0])
+    c = cfg.controller
+    if lift < 0:  # never lifted within the episode
+        lift = end_t
+    lift_end = min(end_t, lift + c.lift_height / c.lift_speed)
+    return {
+        "appear": min(1, last),
+        "contact": at(touch if touch >= 0 else lift),
+        "mid_lift": at(lift + MID_LIFT * (lift_end - lift)),
+        "end": last,
+    }
+
+
+def drawing_spec(cfg, genome=None):
+    """The hand-only scene (the superset if genome is None) with a chequered floor, sky and
+    extra light (no physics change)."""
+    import mujoco
+
+    from .scene import build_spec
+
+    hand = None if genome is None else (np.asarray(genome.active, bool),
+                                        np.asarray(genome.length, float),
+                                        np.asarray(genome.height, float))
+    spec = build_spec(cfg, hand)
+    spec.add_texture(name="floor", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
+                     rgb1=[0.66, 0.69, 0.72], rgb2=[0.58, 0.61, 0.64])
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=256, height=256,
+                     rgb1=[0.85, 0.9, 0.97], rgb2=[0.45, 0.55, 0.7])
+    mat = spec.add_material(name="floor", texrepeat=[40, 40])
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "floor"
+    ground = spec.geom("ground")
+    ground.material = "floor"
+    ground.rgba = [1, 1, 1, 1]
+    spec.worldbody.add_light(pos=[0.6, 0.6, 1.2], dir=[-0.5, -0.5, -1], diffuse=[0.5, 0.5, 0.5],
+                             castshadow=False)
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.45, 0.45, 0.45]
+    return spec
+
+
+def _bounds(data, idx) -> tuple[np.ndarray, np.ndarray]:
+    """The box (lo, hi), m, around the palm, the blocks and the object (if not parked)."""
+    blocks = idx.block_geom[idx.block_geom >= 0]
+    points = [data.xpos[idx.palm_body], *data.geom_xpos[blocks]]
+    obj = np.array(data.xpos[idx.object_body])
+    if np.linalg.norm(obj[:2]) < 1.0:  # not parked far away
+        r = float(np.max(idx.half_sizes))
+        points += [obj + [0, 0, r], obj - [0, 0, r]]
+    points = np.array(points)
+    margin = 0.5 * cfg_block_reach(idx)  # geom centres: add about half a block around them
+    lo, hi = points.min(0) - margin, points.max(0) + margin
+    lo[2] = max(lo[2], 0.0)
+    return lo, hi
+
+
+def cfg_block_reach(idx) -> float:
+    """Half the largest object extent or 4 cm, whichever is larger, m (framing margin)."""
+    return max(0.04, float(np.max(idx.half_sizes)))
+
+
+def _camera(lo: np.ndarray, hi: np.ndarray):
+    """A free camera looking at the middle of the box (lo, hi) from the side and a little
+    above, far enough to see all of it."""
+    import mujoco
+
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = (lo + hi) / 2 + [0.0, 0.0, 0.1 * (hi[2] - lo[2])]
+    cam.distance = 1.5 * float(np.max(hi - lo)) + 0.1
+    cam.azimuth = 35.0
+    cam.elevation = -16.0
+    return cam
+
+
+def render_frames(cfg, genome, sim: dict[str, Any], frames: Sequence[int],
+                  width: int = WIDTH, height: int = HEIGHT) -> list[np.ndarray]:
+    """RGB images uint8[H, W, 3] of the recorded states `frames`, all from one camera that
+    sees the hand and the object in every one of them (needs a GL context)."""
+    import mujoco
+
+    if sim["reduced"]:
+        model = drawing_spec(cfg, genome).compile()
+    else:  # the superset, the hand's fields applied (parked blocks are 1 mm cubes)
+        from .model import apply_genome_c
+
+        model = apply_genome_c(drawing_spec(cfg).compile(), np.asarray(genome.active, bool),
+                               np.asarray(genome.length), np.asarray(genome.height), 1.0, cfg,
+                               sim["idx"])
+    sim_model = sim["model"]
+    if (model.nq, model.nv, model.na) != (sim_model.nq, sim_model.nv, sim_model.na):
+        raise RuntimeError("drawing model and simulated model differ in their state layout")
+    datas = []
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    for k in frames:
+        data = mujoco.MjData(model)
+        mujoco.mj_setState(model, data, sim["states"][k], spec)
+        mujoco.mj_forward(model, data)
+        datas.append(data)
+    boxes = [_bounds(d, sim["idx"]) for d in datas]
+    cam = _camera(np.min([b[0] for b in boxes], 0), np.max([b[1] for b in boxes], 0))
+    renderer = mujoco.Renderer(model, height, width)
+    images = []
+    try:
+        for data in datas:
+            renderer.update_scene(data, camera=cam)
+            images.append(renderer.render().copy())
+    finally:
+        renderer.close()
+    return images
+
+
+def _save_png(path: Path, image: np.ndarray) -> Path:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from .io import atomic
+
+    h, w = image.shape[:2]
+    fig = Figure(figsize=(w / 100, h / 100), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_axes((0, 0, 1, 1))
+    ax.imshow(image)
+    ax.set_axis_off()
+    return atomic.write_with(path, lambda fh: fig.savefig(fh, format="png", dpi=100))
+
+
+def _save_filmstrip(path: Path, images: Sequence[np.ndarray], titles: Sequence[str],
+                    suptitle: str) -> Path:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from .io import atomic
+
+    n = len(images)
+    fig = Figure(figsize=(3.2 * n, 2.9), dpi=110)
+    FigureCanvasAgg(fig)
+    for i, (img, title) in enumerate(zip(images, titles, strict=True)):
+        ax = fig.add_subplot(1, n, i + 1)
+        ax.imshow(img)
+        ax.set_title(title, fontsize=9)
+        ax.set_axis_off()
+    fig.suptitle(suptitle, fontsize=10)
+    fig.tight_layout()
+    return atomic.write_with(path, lambda fh: fig.savefig(fh, format="png"))
+
+
+def render_hand(cfg, genome, out: str | Path, filmstrip: bool = True,
+                angle_deg: float | None = None) -> list[Path]:
+    """Simulates one hand in one sample (default training sample 0, no noise) and writes
+    the mid-grasp PNG (and the filmstrip); in this process, so MUJOCO_GL must be usable."""
+    from .fitness import CLASS_NAMES, classify
+    from .genome import describe
+
+    out = Path(out)
+    if angle_deg is None:
+        angle_deg = float(cfg.object.angles[0])
+    sim = simulate_hand(cfg, genome, np.deg2rad(angle_deg))
+    frames = key_frames(sim, cfg)
+    outcome = CLASS_NAMES[int(classify(sim["outcome"], cfg)[0])]
+    order = ("appear", "contact", "mid_lift", "end")
+    images = render_frames(cfg, genome, sim, [frames[k] for k in order])
+    written = [_save_png(out, images[2])]
+    if filmstrip:
+        t = sim["times"]
+        names = {"appear": "object appears", "contact": "first contact",
+                 "mid_lift": "lifting", "end": "end"}
+        titles = [f"{names[k]} (t = {t[frames[k]]:.2f} s)" for k in order]
+        head = (f"{describe(genome)}; {cfg.object.size} {cfg.object.shape} at "
+                f"{angle_deg:g} deg: {outcome}")
+        written.append(_save_filmstrip(filmstrip_path(out), images, titles, head))
+    return written
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """`python -m mjx_gripper.render --run DIR [--out PNG]` (what render_run runs)."""
+    p = argparse.ArgumentParser(prog="python -m mjx_gripper.render",
+                                description="render a run's best hand (MUJOCO_GL must be set)")
+    p.add_argument("--run", required=True)
+    p.add_argument("--out")
+    p.add_argument("--angle", type=float)
+    p.add_argument("--no-filmstrip", action="store_true")
+    args = p.parse_args(argv)
+    from .scenarios import load_run
+
+    cfg, genome, _ = load_run(args.run)
+    out = Path(args.out) if args.out else Path(args.run) / "plots" / "hand.png"
+    try:
+        import mujoco
+
+        mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8).close()
+    except Exception as e:  # noqa: BLE001 (any failure to make a context: try another GL)
+        print(f"no OpenGL context with MUJOCO_GL={os.environ.get('MUJOCO_GL')}: "
+              f"{type(e).__name__}: {e}", file=sys.stderr)
+        return EXIT_NO_GL
+    for path in render_hand(cfg, genome, out, not args.no_filmstrip, args.angle):
+        print(f"wrote {path}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,491 @@
+"""The report of a sweep (SPEC 'Judging an evolved hand', 'Figures users expect'; thesis ch. 4).
+
+A sweep directory holds run directories `<shape>-<size>/seed-<k>/` (sweep.py, evolve.py).
+`write_report(sweep_dir)`:
+
+1. judges every run's best hand (best_genome.json) as the thesis's main experiment did: on its
+   training samples (the configured angles; the sphere one), with no noise, in the run's own
+   world (config.toml), one batched evaluation per object world; `judging.py` gives each
+   sample hold / drop / fail and each hand a category (held in all samples / lifted in some /
+   never lifted);
+2. writes `hands.csv` (one row per run) and `hand_samples.csv` (one row per run x sample);
+3. draws the thesis's figures as PNGs: `fitness_curves.png` (per object and size: each seed's
+   best fitness per generation, thin, and the mean over seeds, thick), `success_breakdown.png`
+   (held in all / some / none, by object, beside the thesis's 120 hands),
+   `blocks_by_size.png` (mean number of blocks of the best hands by size),
+   `per_angle_success.png` (share of hands holding at each training angle; with the noisy
+   trials of robustness scenario 1 where runs have them) and `success_vs_size.png` (robustness
+   scenario 4, only where runs have robustness results);
+4. writes `report.md`: our numbers beside the thesis's (28% / 39% / 33% of hands held in all /
+   some / no samples; per object, the share of hands held in all samples: spheres 93%,
+   capsules 17%, rectangles 3%, cylinders 0%).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
+
+from .config import SHAPES, SIZES, Config, load_config
+from .fitness import CLASS_NAMES
+from .genome import Genome, describe, load_json, num_blocks, stack
+from .io import atomic
+from .io.run_dir import RunDir
+from .judging import (
+    ALL,
+    CATEGORIES,
+    CATEGORY_LABELS,
+    NONE,
+    SOME,
+    THESIS_CATEGORIES,
+    THESIS_OBJECT_SUCCESS,
+    category_breakdown,
+    judge,
+)
+from .samples import training_samples
+from .scenario_plots import SHAPE_NAMES
+from .scenarios import (
+    ROBUSTNESS_DIR,
+    SCENARIOS,
+    Evaluators,
+    read_csv,
+    training_angles,
+    world_key,
+    write_csv,
+)
+
+CATEGORY_COLORS = {ALL: "#2e9d4f", SOME: "#f0a030", NONE: "#b8b8b8"}
+SIZE_COLORS = {"small": "#8fb3d9", "medium": "#3f7fbf", "large": "#1f3f73"}
+SHAPE_COLORS = {"sphere": "#d95f02", "capsule": "#1b9e77", "box": "#7570b3",
+                "cylinder": "#e7298a"}
+FIGURES = ("fitness_curves.png", "success_breakdown.png", "blocks_by_size.png",
+           "per_angle_success.png", "success_vs_size.png")
+HAND_FIELDS = ("shape", "size", "seed", "generations", "num_blocks", "hand", "fitness",
+               "judged_fitness", "category", "credit", "success_rate", "drop_rate", "fail_rate",
+               "outcomes", "num_steps", "population", "run_dir")
+
+
+@dataclasses.dataclass
+class Run:
+    """One run directory of a sweep, as found on disk."""
+
+    path: Path
+    cfg: Config
+    genome: Genome
+    fitness: float  # best_genome.json's fitness (the evolution's own evaluation)
+    metrics: list[dict[str, Any]]
+    finished: bool  # population.npz written: the evolution reached its last generation
+
+    @property
+    def shape(self) -> str:
+        return self.cfg.object.shape
+
+    @property
+    def size(self) -> str:
+        return self.cfg.object.size
+
+    @property
+    def seed(self) -> int:
+        return self.cfg.run.seed
+
+
+def find_runs(sweep_dir: str | Path) -> list[Run]:
+    """Every run directory under `sweep_dir` (config.toml + best_genome.json + metrics.csv),
+    sorted by shape, size and seed."""
+    runs = []
+    for hand in sorted(Path(sweep_dir).rglob("best_genome.json")):
+        rd = RunDir(hand.parent)
+        if not rd.config_path.exists() or not rd.metrics_path.exists():
+            continue
+        record = json.loads(hand.read_text())
+        runs.append(Run(rd.path, load_config(rd.config_path), load_json(hand),
+                        float(record.get("fitness", float("nan"))), rd.read_metrics(),
+                        rd.population_path.exists()))
+    order = {s: i for i, s in enumerate(SHAPES)}
+    sizes = {s: i for i, s in enumerate(SIZES)}
+    return sorted(runs, key=lambda r: (order[r.shape], sizes[r.size], r.seed, str(r.path)))
+
+
+def judge_runs(runs: Sequence[Run], evaluators: Evaluators) -> list[dict[str, Any]]:
+    """Judges each run's best hand on its training samples, no noise (one evaluation per
+    object world); returns one row per run (HAND_FIELDS, plus 'samples': per-sample rows)."""
+    by_world: dict[Config, list[int]] = {}
+    for i, r in enumerate(runs):
+        by_world.setdefault(world_key(r.cfg), []).append(i)
+    rows: list[dict[str, Any] | None] = [None] * len(runs)
+    for world, members in by_world.items():
+        samples = training_samples(world)
+        genomes = stack([runs[i].genome for i in members])
+        ev = evaluators.get(world).evaluate(genomes, samples)
+        j = judge(ev.outcome, world)
+        angles = training_angles(world)
+        for k, i in enumerate(members):
+            r = runs[i]
+            names = [CLASS_NAMES[int(c)] for c in j.classes[k]]
+            rows[i] = {
+                "shape": r.shape, "size": r.size, "seed": r.seed,
+                "generations": len(r.metrics), "num_blocks": int(num_blocks(r.genome)),
+                "hand": describe(r.genome), "fitness": r.fitness,
+                "judged_fitness": float(ev.fitness[k]), "category": str(j.category[k]),
+                "credit": float(j.credit[k]), "success_rate": float(j.success_rate[k]),
+                "drop_rate": float(j.drop_rate[k]), "fail_rate": float(j.fail_rate[k]),
+                "outcomes": "/".join(names), "num_steps": r.cfg.world.num_steps,
+                "population": r.cfg.ga.population_size, "run_dir": str(r.path),
+                "samples": [{"shape": r.shape, "size": r.size, "seed": r.seed,
+                             "angle_deg": float(a), "outcome": n,
+                             "max_height_cm": float(ev.outcome.max_height[k, s]) * 100,
+                             "final_height_cm": float(ev.outcome.final_height[k, s]) * 100,
+                             "fitness": float(ev.outcome.fitness[k, s])}
+                            for s, (a, n) in enumerate(zip(angles, names, strict=True))],
+            }
+    return rows  # type: ignore[return-value]
+
+
+def robustness_tables(runs: Sequence[Run]) -> dict[str, list[dict[str, Any]]]:
+    """Robustness group rows of every run that has them, by scenario (columns seed added)."""
+    out: dict[str, list[dict[str, Any]]] = {}
+    for r in runs:
+        for name in SCENARIOS:
+            path = r.path / ROBUSTNESS_DIR / f"{name}.csv"
+            if path.exists():
+                for row in read_csv(path):
+                    out.setdefault(name, []).append(
+                        {**row, "trained_shape": r.shape, "trained_size": r.size,
+                         "seed": r.seed})
+    return out
+
+
+# ---------------------------------------------------------------------------- figures
+
+
+def _figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), dpi=120)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    return atomic.write_with(path, lambda fh: fig.savefig(fh, format="png"))
+
+
+def _worlds(runs: Sequence[Run]) -> list[tuple[str, str]]:
+    return list(dict.fromkeys((r.shape, r.size) for r in runs))
+
+
+def fitness_curves_figure(runs: Sequence[Run]) -> Figure:
+    """Per object and size: each seed's best fitness per generation (thin) and the mean over
+    seeds (thick), as the thesis's appendix graphs."""
+    worlds = _worlds(runs)
+    shapes = list(dict.fromkeys(s for s, _ in worlds))
+    sizes = [s for s in SIZES if any(w[1] == s for w in worlds)]
+    fig = _figure(max(6.4, 3.6 * len(sizes) + 0.6), 2.7 * len(shapes) + 0.8)
+    axes = fig.subplots(len(shapes), len(sizes), squeeze=False)
+    for i, shape in enumerate(shapes):
+        for k, size in enumerate(sizes):
+            ax = axes[i][k]
+            group = [r for r in runs if (r.shape, r.size) == (shape, size)]
+            if not group:
+                ax.set_axis_off()
+                continue
+            for r in group:
+                ax.plot([m["generation"] for m in r.metrics], [m["best"] for m in r.metrics],
+                        lw=0.7, alpha=0.6, color=SHAPE_COLORS[shape])
+            n = min(len(r.metrics) for r in group)
+            if n:
+                mean = np.mean([[m["best"] for m in r.metrics[:n]] for r in group], axis=0)
+                gens = [m["generation"] for m in group[0].metrics[:n]]
+                ax.plot(gens, mean, lw=2.4, color="k",
+                        label=f"mean of {len(group)} seed{'s' if len(group) > 1 else ''}")
+                if n == 1:
+                    ax.set_xlim(gens[0] - 1, gens[0] + 1)
+            ax.set_title(f"{size} {SHAPE_NAMES[shape]}", fontsize=9)
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+            ax.grid(alpha=0.3)
+            ax.tick_params(labelsize=7)
+            ax.legend(fontsize=7, loc="lower right")
+            if i == len(shapes) - 1:
+                ax.set_xlabel("generation", fontsize=8)
+            if k == 0:
+                ax.set_ylabel("best fitness (eq. 3)", fontsize=8)
+    fig.suptitle("Best fitness per generation\n(thin: each seed; thick: mean over seeds)",
+                 fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def breakdown_figure(hands: Sequence[dict[str, Any]]) -> Figure:
+    """Held in all / some / no samples: stacked shares of hands by object, all objects, and
+    the thesis's 120 hands (fig. 4.2)."""
+    shapes = [s for s in SHAPES if any(h["shape"] == s for h in hands)]
+    groups = [(SHAPE_NAMES[s] + f"\n({sum(h['shape'] == s for h in hands)} hands)",
+               category_breakdown(h["category"] for h in hands if h["shape"] == s))
+              for s in shapes]
+    groups.append((f"all objects\n({len(hands)} hands)",
+                   category_breakdown(h["category"] for h in hands)))
+    groups.append(("thesis\n(120 hands)", THESIS_CATEGORIES))
+    fig = _figure(1.3 * len(groups) + 2.8, 4.2)
+    ax = fig.add_subplot()
+    x = np.arange(len(groups))
+    bottom = np.zeros(len(groups))
+    for cat in CATEGORIES:
+        frac = np.array([g[1][cat] for g in groups])
+        ax.bar(x, frac, 0.65, bottom=bottom, color=CATEGORY_COLORS[cat],
+               label=CATEGORY_LABELS[cat], edgecolor="white")
+        for xi, f, b in zip(x, frac, bottom, strict=True):
+            if f >= 0.06:
+                ax.text(xi, b + f / 2, f"{f:.0%}", ha="center", va="center", fontsize=8)
+        bottom += frac
+    ax.bar(x[-1], 1.0, 0.65, fill=False, hatch="//", edgecolor="0.4", lw=0)
+    ax.set_xticks(x, [g[0] for g in groups], fontsize=8)
+    ax.set_ylim(0, 1.0)
+    ax.set_yticks([0, 0.25, 0.5, 0.75, 1], ["0%", "25%", "50%", "75%", "100%"])
+    ax.set_ylabel("share of hands")
+    ax.set_title("Best hands judged on their training samples (no noise)", fontsize=10)
+    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="small", frameon=False)
+    fig.tight_layout()
+    return fig
+
+
+def blocks_figure(hands: Sequence[dict[str, Any]]) -> Figure:
+    """Mean number of blocks of the best hands by object size (thesis fig. 4.6), one bar per
+    object, dots for single hands."""
+    shapes = [s for s in SHAPES if any(h["shape"] == s for h in hands)]
+    sizes = [s for s in SIZES if any(h["size"] == s for h in hands)]
+    fig = _figure(max(5.0, 1.6 * len(sizes) + 2.5), 4.0)
+    ax = fig.add_subplot()
+    width = 0.8 / max(len(shapes), 1)
+    for j, shape in enumerate(shapes):
+        for i, size in enumerate(sizes):
+            n = [h["num_blocks"] for h in hands if (h["shape"], h["size"]) == (shape, size)]
+            if not n:
+                continue
+            xc = i - 0.4 + width * (j + 0.5)
+            ax.bar(xc, np.mean(n), width * 0.9, color=SHAPE_COLORS[shape],
+                   label=SHAPE_NAMES[shape] if i == 0 or shape not in
+                   ax.get_legend_handles_labels()[1] else None)
+            ax.scatter(np.full(len(n), xc), n, s=10, color="k", zorder=3)
+    handles, labels = ax.get_legend_handles_labels()
+    uniq = dict(zip(labels, handles, strict=True))
+    ax.legend(uniq.values(), uniq.keys(), fontsize="small", frameon=False)
+    ax.set_xticks(range(len(sizes)), sizes)
+    ax.set_ylim(0, 15.5)
+    ax.set_ylabel("blocks of the best hand (mean; dots: hands)")
+    ax.set_xlabel("object size")
+    ax.set_title("Number of blocks by object size", fontsize=10)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def per_angle_figure(samples: Sequence[dict[str, Any]],
+                     noisy: Sequence[dict[str, Any]] | None) -> Figure:
+    """Share of hands holding the object at each training angle, by object (no noise); with
+    robustness scenario 1's noisy trials (pooled over hands) in a second panel if given."""
+    panels = [("training samples, no noise (share of hands)", samples, "hands")]
+    if noisy:
+        panels.append(("robustness scenario 1: noisy trials (share of trials)", noisy,
+                       "trials"))
+    fig = _figure(5.2 * len(panels) + 0.8, 4.0)
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    for ax, (title, rows, _unit) in zip(axes, panels, strict=True):
+        shapes = [s for s in SHAPES if any(r["shape"] == s for r in rows)]
+        angles = sorted({float(r["angle_deg"]) for r in rows})
+        width = 0.8 / max(len(shapes), 1)
+        for j, shape in enumerate(shapes):
+            for i, a in enumerate(angles):
+                sel = [r for r in rows if r["shape"] == shape and float(r["angle_deg"]) == a]
+                if not sel:
+                    continue
+                if "trials" in sel[0]:
+                    rate = sum(r["hold"] for r in sel) / max(sum(r["trials"] for r in sel), 1)
+                else:
+                    rate = np.mean([r["outcome"] == "hold" for r in sel])
+                xc = i - 0.4 + width * (j + 0.5)
+                ax.bar(xc, rate, width * 0.9, color=SHAPE_COLORS[shape],
+                       label=SHAPE_NAMES[shape] if i == 0 else None)
+                ax.text(xc, rate + 0.01, f"{rate:.0%}", ha="center", va="bottom", fontsize=7)
+        handles, labels = ax.get_legend_handles_labels()
+        uniq = dict(zip(labels, handles, strict=True))
+        ax.legend(uniq.values(), uniq.keys(), fontsize="small", loc="lower right",
+                  framealpha=0.95)
+        ax.set_xticks(range(len(angles)), [f"{a:g}°" for a in angles])
+        ax.set_ylim(0, 1.1)
+        ax.set_yticks([0, 0.25, 0.5, 0.75, 1], ["0%", "25%", "50%", "75%", "100%"])
+        ax.set_xlabel("object angle about x")
+        ax.set_ylabel("held")
+        ax.set_title(title, fontsize=9)
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle("Success per angle", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def success_vs_size_figure(rows: Sequence[dict[str, Any]]) -> Figure:
+    """Robustness scenario 4: share held per size group, mean over seeds, one line per trained
+    object and size (thesis figs. 5.5 to 5.8)."""
+    fig = _figure(6.8, 4.2)
+    ax = fig.add_subplot()
+    keys = list(dict.fromkeys((r["trained_shape"], r["trained_size"]) for r in rows))
+    for shape, size in keys:
+        sel = [r for r in rows if (r["trained_shape"], r["trained_size"]) == (shape, size)]
+        groups = sorted({str(r["group"]).zfill(3) for r in sel})
+        xs, ys = [], []
+        for g in groups:
+            gr = [r for r in sel if str(r["group"]).zfill(3) == g]
+            xs.append(np.mean([(r["size_lo"] + r["size_hi"]) / 2 for r in gr]))
+            ys.append(np.mean([r["success_rate"] for r in gr]))
+        seeds = len({r["seed"] for r in sel})
+        ax.plot(xs, ys, marker="o", lw=1.6, color=SHAPE_COLORS[shape],
+                ls={"small": ":", "medium": "--", "large": "-"}[size],
+                label=f"{size} {SHAPE_NAMES[shape]} hands ({seeds} seed{'s' * (seeds > 1)})")
+    ax.set_xlabel("object size (x the large object's)")
+    ax.set_ylabel("held (share of trials, mean over seeds)")
+    ax.set_ylim(-0.02, 1.05)
+    ax.set_yticks([0, 0.25, 0.5, 0.75, 1], ["0%", "25%", "50%", "75%", "100%"])
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="small", frameon=False)
+    ax.set_title("Scenario 4: success against object size", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+# ----------------------------------------------------------------------------- report
+
+
+def _pct(x: float) -> str:
+    return "n/a" if x != x else f"{x:.0%}"
+
+
+def _count(hands, cat) -> str:
+    n = sum(h["category"] == cat for h in hands)
+    return f"{_pct(n / len(hands)) if hands else 'n/a'} ({n}/{len(hands)})"
+
+
+def report_markdown(sweep_dir: Path, runs: Sequence[Run], hands: Sequence[dict[str, Any]],
+                    robustness: dict[str, list[dict[str, Any]]], figures: Sequence[str]) -> str:
+    """report.md's text."""
+    budgets = sorted({(r.cfg.ga.population_size, len(r.metrics), r.cfg.world.num_steps,
+                       r.cfg.run.backend) for r in runs})
+    lines = [f"# Sweep report: `{sweep_dir}`", ""]
+    lines.append(f"{len(runs)} evolved hands: "
+                 + ", ".join(f"{size} {SHAPE_NAMES[shape]} x "
+                             f"{sum((r.shape, r.size) == (shape, size) for r in runs)} seeds"
+                             for shape, size in _worlds(runs)) + ".")
+    for pop, gens, steps, backend in budgets:
+        lines.append(f"- budget: {pop} hands x {gens} generations, {steps} steps per sample, "
+                     f"backend {backend} (the thesis: 100 x 250, 4000 steps)")
+    unfinished = [r for r in runs if not r.finished]
+    if unfinished:
+        lines.append(f"- {len(unfinished)} run(s) not finished yet; their best hand so far is "
+                     "judged: " + ", ".join(str(r.path) for r in unfinished))
+    small = any(p < 100 or g < 250 or s < 4000 for p, g, s, _ in budgets)
+    lines += ["", "Each run's best hand is judged as in the thesis's main experiment: on its "
+              "training samples (0, 45, 90, 135 deg about x; spheres 0 deg), no noise, in its "
+              "own world. Per sample: hold (lifted at least `fitness.lifted_height` and still "
+              "`fitness.held_height` up, off the ground, within the palm radius at the end) = "
+              "full credit, drop (lifted, then not held) = half, fail (never lifted) = none. "
+              "Categories: held in all samples; never lifted (fail in every sample); lifted in "
+              "some samples (the rest).", ""]
+    if small:
+        lines += ["**A smaller budget than the thesis's**: these numbers show the pipeline "
+                  "works, not the thesis's result; compare at the thesis scale.", ""]
+    lines += ["## Hands held in all / some / no samples (thesis fig. 4.2)", "",
+              "| category | ours | thesis (120 hands) |", "|---|---|---|"]
+    for cat in (ALL, SOME, NONE):
+        lines.append(f"| {CATEGORY_LABELS[cat]} | {_count(hands, cat)} | "
+                     f"{_pct(THESIS_CATEGORIES[cat])} |")
+    lines += ["", "## Success per object: share of its hands held in all samples", "",
+              "(The thesis's 82% / 15% / 3% / 0% of the 28% of hands held in all samples are "
+              "28, 5, 1 and 0 of each object's 30 hands.)", "",
+              "| object | hands | ours | thesis |", "|---|---|---|---|"]
+    for shape in SHAPES:
+        sel = [h for h in hands if h["shape"] == shape]
+        ours = _count(sel, ALL) if sel else "no runs"
+        lines.append(f"| {SHAPE_NAMES[shape]} | {len(sel)} | {ours} | "
+                     f"{_pct(THESIS_OBJECT_SUCCESS[shape])} |")
+    lines += ["", "## Per object and size", "",
+              "| object | size | seeds | mean best fitness | mean blocks | all / some / none "
+              "| mean credit |", "|---|---|---|---|---|---|---|"]
+    for shape, size in _worlds(runs):
+        sel = [h for h in hands if (h["shape"], h["size"]) == (shape, size)]
+        cats = " / ".join(str(sum(h["category"] == c for h in sel)) for c in CATEGORIES)
+        lines.append(f"| {SHAPE_NAMES[shape]} | {size} | {len(sel)} | "
+                     f"{np.mean([h['fitness'] for h in sel]):.1f} | "
+                     f"{np.mean([h['num_blocks'] for h in sel]):.1f} | {cats} | "
+                     f"{np.mean([h['credit'] for h in sel]):.2f} |")
+    lines += ["", "## Hands", "", "| object | size | seed | hand | fitness | samples | "
+              "category |", "|---|---|---|---|---|---|---|"]
+    for h in hands:
+        lines.append(f"| {SHAPE_NAMES[h['shape']]} | {h['size']} | {h['seed']} | {h['hand']} | "
+                     f"{h['fitness']:.1f} | {h['outcomes']} | {CATEGORY_LABELS[h['category']]} |")
+    if robustness:
+        lines += ["", "## Robustness (thesis ch. 5): share of trials held", "",
+                  "| object | size | seed | " + " | ".join(SCENARIOS) + " |",
+                  "|---|---|---|" + "---|" * len(SCENARIOS)]
+        keys = list(dict.fromkeys((r["trained_shape"], r["trained_size"], r["seed"])
+                                  for rows in robustness.values() for r in rows))
+        for shape, size, seed in keys:
+            cells = []
+            for name in SCENARIOS:
+                sel = [r for r in robustness.get(name, [])
+                       if (r["trained_shape"], r["trained_size"], r["seed"]) == (shape, size,
+                                                                                 seed)]
+                n = sum(r["trials"] for r in sel)
+                cells.append(f"{_pct(sum(r['hold'] for r in sel) / n)} of {n}" if n else "-")
+            lines.append(f"| {SHAPE_NAMES[shape]} | {size} | {seed} | " + " | ".join(cells)
+                         + " |")
+    else:
+        lines += ["", "No robustness results yet (`mjx-gripper robustness --run DIR` writes "
+                  "them into a run directory); success against size needs them."]
+    lines += ["", "## Figures", ""]
+    lines += [f"![{f}]({f})" for f in figures]
+    lines += ["", "Tables: `hands.csv` (one row per hand), `hand_samples.csv` (one row per "
+              "hand and sample)."]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(sweep_dir: str | Path, backend: str | None = None,
+                 evaluators: Evaluators | None = None,
+                 progress: Callable[[str], None] = print) -> Path:
+    """Judges the sweep's hands, draws the figures and writes report.md; returns its path."""
+    sweep_dir = Path(sweep_dir)
+    runs = find_runs(sweep_dir)
+    if not runs:
+        raise FileNotFoundError(f"{sweep_dir}: no run directories (<shape>-<size>/seed-<k>/ "
+                                "with config.toml, best_genome.json, metrics.csv)")
+    own = evaluators is None
+    evaluators = Evaluators(backend) if own else evaluators
+    try:
+        hands = judge_runs(runs, evaluators)
+    finally:
+        if own:
+            evaluators.close()
+    samples = [s for h in hands for s in h.pop("samples")]
+    write_csv(sweep_dir / "hands.csv", hands, HAND_FIELDS)
+    write_csv(sweep_dir / "hand_samples.csv", samples)
+    robustness = robustness_tables(runs)
+    figures = ["fitness_curves.png", "success_breakdown.png", "blocks_by_size.png",
+               "per_angle_success.png"]
+    _save(fitness_curves_figure(runs), sweep_dir / figures[0])
+    _save(breakdown_figure(hands), sweep_dir / figures[1])
+    _save(blocks_figure(hands), sweep_dir / figures[2])
+    noisy = [{**r, "shape": r["trained_shape"]} for r in robustness.get("angles", [])]
+    _save(per_angle_figure(samples, noisy), sweep_dir / figures[3])
+    if robustness.get("size_increments"):
+        figures.append("success_vs_size.png")
+        _save(success_vs_size_figure(robustness["size_increments"]), sweep_dir / figures[4])
+    else:
+        (sweep_dir / "success_vs_size.png").unlink(missing_ok=True)  # stale from an earlier run
+    path = atomic.write_text(sweep_dir / "report.md",
+                             report_markdown(sweep_dir, runs, hands, robustness, figures))
+    held = sum(h["category"] == ALL for h in hands)
+    progress(f"report {path}: {len(hands)} hands, {held} held in all samples")
+    return path

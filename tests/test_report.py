@@ -1,0 +1,127 @@
+"""Sweeps and their report (sweep.py, report.py), on the real evolve.run with a tiny budget."""
+
+import numpy as np
+import pytest
+
+from mjx_gripper.config import load_config
+from mjx_gripper.fitness import CLASS_NAMES
+from mjx_gripper.judging import categorize
+from mjx_gripper.scenarios import read_csv
+from mjx_gripper.sweep import SweepError, aggregate, run_sweep, seed_list
+
+BUDGET = {"ga.population_size": 10, "ga.elite_fraction": 0.2, "ga.num_generations": 2,
+          "world.num_steps": 400}
+FIGURES = ("fitness_curves.png", "success_breakdown.png", "blocks_by_size.png",
+           "per_angle_success.png")
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    """2 seeds x the medium sphere, evolved, judged, reported."""
+    out = tmp_path_factory.mktemp("sweep")
+    lines = []
+    result = run_sweep(objects=["sphere"], sizes=["medium"], seeds=2, overrides=BUDGET,
+                       out_dir=out, backend="mujoco", progress=lines.append)
+    return result, lines
+
+
+def is_png(path):
+    data = path.read_bytes()
+    return data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5_000
+
+
+def test_sweep_evolves_each_seed_into_its_run_dir(sweep):
+    result, lines = sweep
+    assert [(r.shape, r.size, r.seed, r.status) for r in result.runs] == [
+        ("sphere", "medium", 0, "new"), ("sphere", "medium", 1, "new")]
+    for r in result.runs:
+        assert r.run_dir == result.out_dir / "sphere-medium" / f"seed-{r.seed}"
+        assert (r.run_dir / "population.npz").exists()
+        assert len(read_csv(r.run_dir / "metrics.csv")) == 2
+    assert any(line.startswith("[medium sphere seed 1] gen 1/2") for line in lines)
+
+
+def test_report_has_figures_tables_and_thesis_numbers(sweep):
+    result, _ = sweep
+    out = result.out_dir
+    assert result.report == out / "report.md"
+    for name in FIGURES:
+        assert is_png(out / name), name
+    assert not (out / "success_vs_size.png").exists()  # no robustness results yet
+    text = result.report.read_text()
+    for number in ("28%", "39%", "33%", "93%", "17%", "3%"):
+        assert f"| {number} |" in text, number
+    assert "| cylinder | 0 | no runs | 0% |" in text
+    assert "smaller budget than the thesis" in text
+    hands = read_csv(out / "hands.csv")
+    samples = read_csv(out / "hand_samples.csv")
+    assert [h["seed"] for h in hands] == [0, 1] and len(samples) == 2  # sphere: one sample
+    for h, s in zip(hands, samples, strict=True):
+        assert h["outcomes"] == s["outcome"]
+        codes = {v: k for k, v in CLASS_NAMES.items()}
+        assert h["category"] == categorize(np.array([[codes[s["outcome"]]]]))[0]
+        # judging re-evaluates the hand in its own world: the same fitness as the evolution
+        assert h["judged_fitness"] == pytest.approx(h["fitness"], rel=1e-6, abs=1e-4)
+        assert f"| {h['outcomes']} |" in text
+
+
+def test_rerun_skips_finished_runs_and_resumes_for_more_generations(sweep, tmp_path):
+    result, _ = sweep
+    again = run_sweep(objects=["sphere"], sizes=["medium"], seeds=2, overrides=BUDGET,
+                      out_dir=result.out_dir, backend="mujoco", report=False,
+                      progress=lambda _: None)
+    assert [r.status for r in again.runs] == ["skipped", "skipped"]
+    more = run_sweep(objects=["sphere"], sizes=["medium"], seeds=[1],
+                     overrides={**BUDGET, "ga.num_generations": 3}, out_dir=result.out_dir,
+                     backend="mujoco", report=False, progress=lambda _: None)
+    assert [r.status for r in more.runs] == ["resumed"]
+    assert len(read_csv(result.out_dir / "sphere-medium" / "seed-1" / "metrics.csv")) == 3
+    with pytest.raises(SweepError, match="world.num_steps"):
+        run_sweep(objects=["sphere"], sizes=["medium"], seeds=[0],
+                  overrides={**BUDGET, "world.num_steps": 300}, out_dir=result.out_dir,
+                  backend="mujoco", report=False, progress=lambda _: None)
+
+
+def test_report_with_robustness_draws_success_against_size(tmp_path):
+    result = run_sweep(objects=["sphere"], sizes=["small"], seeds=[3], overrides=BUDGET,
+                       out_dir=tmp_path, backend="mujoco", robustness_trials=2,
+                       progress=lambda _: None)
+    run_dir = result.runs[0].run_dir
+    assert (run_dir / "robustness" / "summary.json").exists()
+    assert is_png(tmp_path / "success_vs_size.png")
+    text = result.report.read_text()
+    assert "## Robustness" in text and "| sphere | small | 3 |" in text
+    # aggregate rebuilds the same report from the directory alone
+    assert aggregate(tmp_path, backend="mujoco", progress=lambda _: None).read_text() == text
+
+
+def test_bad_grid_and_seeds_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="objects"):
+        run_sweep(objects=["cube"], out_dir=tmp_path, progress=lambda _: None)
+    with pytest.raises(ValueError, match="seeds"):
+        seed_list(0)
+    assert seed_list(3) == [0, 1, 2] and seed_list([5, 7]) == [5, 7]
+    with pytest.raises(FileNotFoundError, match="no run directories"):
+        aggregate(tmp_path)
+
+
+def test_cli_sweep_and_report(tmp_path, capsys):
+    from mjx_gripper.cli import main
+
+    out = tmp_path / "sw"
+    code = main(["sweep", "--objects", "sphere", "--sizes", "medium", "--seeds", "1",
+                 "--generations", "2", "--population", "10", "--steps", "400",
+                 "--set", "ga.elite_fraction=0.2", "--backend", "mujoco", "--out", str(out)])
+    assert code == 0
+    assert (out / "report.md").exists() and (out / "sphere-medium" / "seed-0").is_dir()
+    (out / "report.md").unlink()
+    assert main(["report", "--sweep", str(out), "--backend", "mujoco"]) == 0
+    assert (out / "report.md").exists()
+    assert "report.md" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:
+        main(["sweep", "--objects", "cube"])
+    assert e.value.code == 2
+    assert main(["sweep", "--generations", "0", "--out", str(tmp_path / "x")]) == 2
+    assert main(["report", "--sweep", str(tmp_path / "nope")]) == 2
+    cfg = load_config(out / "sphere-medium" / "seed-0" / "config.toml")
+    assert cfg.world.num_steps == 400 and cfg.ga.population_size == 10
