@@ -370,7 +370,7 @@ def run_many(cfgs: list[Config], run_dirs: list[str | Path] | None = None, resum
             info = checkpoint.read_info(rd.checkpoint_dir)
             go_on = resume and bool(info)
             check_run_dir(rd, cfg, go_on, info)
-            label = f"{cfg.object.shape}-{cfg.object.size} seed {cfg.run.seed}"
+            label = f"{cfg.object.size} {cfg.object.shape} seed {cfg.run.seed}"
             sessions.append(RunSession(cfg, rd, go_on, evaluator.backend,
                                        lambda line, label=label: progress(f"[{label}] {line}")))
         while True:

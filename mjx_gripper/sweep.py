@@ -133,24 +133,33 @@ def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = D
     done: list[SweepRun] = []
     evaluators = Evaluators(backend)
     try:
-        for cfg in cfgs:
-            from .io.run_dir import default_run_dir
+        from .io.run_dir import default_run_dir
 
-            run_dir = default_run_dir(cfg)
+        # Runs that share a compiled rollout (one shape; the cylinder also one size) evolve
+        # together, one batched evaluation per generation (evolve.run_many): on a GPU this
+        # fills the device that a single population leaves nearly idle.
+        groups: dict[tuple, list[Config]] = {}
+        for cfg in cfgs:
             o = cfg.object
-            tag = f"{o.size} {o.shape} seed {cfg.run.seed}"
+            run_dir = default_run_dir(cfg)
             status = run_status(run_dir, cfg)
             if status == "finished":
-                progress(f"[{tag}] finished already: {run_dir}")
+                progress(f"[{o.size} {o.shape} seed {cfg.run.seed}] finished already: {run_dir}")
                 done.append(SweepRun(o.shape, o.size, cfg.run.seed, run_dir, "skipped", None))
                 continue
-            progress(f"[{tag}] {'resuming' if status == 'partial' else 'evolving'} {run_dir}")
-            state, run_dir = evolve.run(cfg, run_dir, resume=status == "partial",
-                                        progress=lambda line, tag=tag: progress(f"[{tag}] {line}"),
-                                        evaluator=evaluators.get(cfg))
-            done.append(SweepRun(o.shape, o.size, cfg.run.seed, run_dir,
-                                 "resumed" if status == "partial" else "new",
-                                 float(state.best_fitness)))
+            key = (o.shape, o.size if o.shape == "cylinder" else None)
+            groups.setdefault(key, []).append(cfg)
+        for group in groups.values():
+            statuses = [run_status(default_run_dir(c), c) for c in group]
+            progress(f"evolving {len(group)} run(s) of {group[0].object.shape} together: "
+                     + ", ".join(f"{c.object.size} seed {c.run.seed} ({st})"
+                                 for c, st in zip(group, statuses, strict=True)))
+            results = evolve.run_many(group, resume=True, progress=progress,
+                                      evaluator=evaluators.get(group[0]))
+            for c, st, (state, run_dir) in zip(group, statuses, results, strict=True):
+                done.append(SweepRun(c.object.shape, c.object.size, c.run.seed, run_dir,
+                                     "resumed" if st == "partial" else "new",
+                                     float(state.best_fitness)))
         if robustness_trials > 0:
             for r in done:
                 progress(f"[{r.size} {r.shape} seed {r.seed}] robustness, "

@@ -27,7 +27,7 @@ def test_run_many_equals_each_run_alone(tmp_path):
     shared = Evaluator(cfgs[0], backend="mujoco")
     lines = []
     batch = evolve.run_many(cfgs, progress=lines.append, evaluator=shared)
-    assert any(line.startswith("[sphere-large seed 0]") for line in lines)
+    assert any(line.startswith("[large sphere seed 0]") for line in lines)
     for c, (state, path) in zip(cfgs, batch, strict=True):
         alone_cfg = cfg(c.object.size, c.run.seed, tmp_path / "alone")
         ev = Evaluator(alone_cfg, backend="mujoco")
