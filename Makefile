@@ -81,4 +81,12 @@ report: $(VENV)/.installed
 render: $(VENV)/.installed
 	$(VENV)/bin/mjx-gripper render --run $(RUN) $(ARGS)
 
-.PHONY: robustness sweep report render
+# make bench: MJX rollout speed per batch size (worlds) on JAX's default device and the MuJoCo C
+# peer on every core; JSON in benchmarks/results/. On a GPU: make bench BENCH_ARGS="--batches
+# 400,4000,16000"; on a CPU keep it tiny, e.g. BENCH_ARGS="--batches 8 --steps 50 --peer 8".
+BENCH_ARGS ?=
+
+bench: $(VENV)/.installed
+	$(VENV)/bin/mjx-gripper bench $(BENCH_ARGS)
+
+.PHONY: robustness sweep report render bench

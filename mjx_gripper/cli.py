@@ -393,6 +393,41 @@ def render_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_bench_arguments(p: argparse.ArgumentParser) -> None:
+    from mjx_gripper.bench import add_arguments
+
+    add_arguments(p)
+
+
+@command("bench", "time the MJX rollout per batch size against the MuJoCo C peer "
+         "(writes benchmarks/results/<device>-<date>.json)", add_bench_arguments)
+def bench_command(args: argparse.Namespace) -> int:
+    """`mjx-gripper bench`: bench.main."""
+    prog = "mjx-gripper bench"
+    try:
+        batches = [int(x) for x in str(args.batches).split(",") if x]
+        if not batches or min(batches) < 1:
+            raise ValueError
+    except ValueError:
+        return fail(prog, f"--batches {args.batches!r}: expected positive integers, e.g. "
+                          "400,4000,16000")
+    if args.steps < 1 or args.peer < 0:
+        return fail(prog, "--steps must be >= 1 and --peer >= 0")
+    overrides = {"object.shape": args.object, "object.size": args.size}
+    for item in args.sets:
+        key, sep, value = item.partition("=")
+        if not sep:
+            return fail(prog, f"--set {item!r}: expected KEY=VALUE")
+        overrides[key] = value
+    try:
+        load_config(overrides=overrides)
+    except ConfigError as e:
+        return fail(prog, str(e))
+    from mjx_gripper.bench import main as bench_main
+
+    return bench_main(args)
+
+
 # -------------------------------------------------------------------------------- main
 
 
