@@ -68,7 +68,8 @@ def main():
         ref, rnd = rows[dt]
         bad = [k for k, (c, e) in ref.items()
                if not (names[c] == e or (e == "lifts" and c > 0))]
-        line = {"dt": dt, "reference_mismatches": bad, "unstable": {k: v[1] for k, v in rnd.items()},
+        line = {"dt": dt, "reference_mismatches": bad,
+                "unstable": {k: v[1] for k, v in rnd.items()},
                 "hold_rate": {k: float(np.mean(v[0] == 2)) for k, v in rnd.items()}}
         half = dt / 2
         match = [h for h in rows if abs(h - half) < 1e-9]

@@ -72,9 +72,7 @@ def bench_mjx(cfg: Config, num_worlds: int) -> dict:
     """Compile and run the MJX rollout once for `num_worlds` worlds; timings in seconds."""
     import jax
 
-    from .evaluation import Evaluator
-
-    from .evaluation import shard_worlds
+    from .evaluation import Evaluator, shard_worlds
 
     ev = Evaluator(cfg, backend="mjx")
     args = shard_worlds(list(bench_worlds(cfg, num_worlds)))
@@ -135,13 +133,13 @@ def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None
     peer = None
     if peer_worlds:
         peer = bench_peer(cfg, peer_worlds)
-        log(f"  mujoco W={peer_worlds:6d}  ({peer['threads']} threads)  run {peer['run_s']:7.2f} s  "
-            f"{peer['env_steps_per_s']:10.0f} env-steps/s")
+        log(f"  mujoco W={peer_worlds:6d}  ({peer['threads']} threads)  "
+            f"run {peer['run_s']:7.2f} s  {peer['env_steps_per_s']:10.0f} env-steps/s")
     full = 4000
     gen = [r for r in rows if r["worlds"] == 400]
     best = max(rows, key=lambda r: r["env_steps_per_s"])
     result = {
-        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         "device": info,
         "object": {"shape": cfg.object.shape, "size": cfg.object.size},
         "mjx": rows,

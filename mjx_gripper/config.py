@@ -82,7 +82,7 @@ class PhysicsConfig:
     tip_proxy: bool = True  # ours: block-ground contact through a sphere at each block's tip
     joint_damping: float = 0.002  # N m s/rad on each hinge: ODE's angular damping stand-in
     armature: float = 1e-5  # kg m^2 on each hinge, numerical stiffening
-    servo_kv: float = 0.5  # N m s/rad, velocity servo gain (ODE motor: velocity target, capped force)
+    servo_kv: float = 0.5  # N m s/rad, velocity servo gain (ODE motor: target speed, capped torque)
 
 
 @dataclasses.dataclass(frozen=True)

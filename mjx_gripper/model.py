@@ -158,7 +158,8 @@ def set_const(m: mjx.Model) -> mjx.Model:
 
     body_subtreemass (sum over the subtree), body_invweight0 (mean translational and
     rotational diagonal of J M^-1 J' at the body's centre of mass; a zero translational part
-    takes the rotational one, as MuJoCo 3.17 does), dof_invweight0 (diagonal of M^-1; averaged per free joint's 3+3 dofs).
+    takes the rotational one, as MuJoCo 3.17 does), dof_invweight0 (diagonal of M^-1,
+    averaged over a free joint's 3 + 3 dofs).
     """
     d = mjx.make_data(m)
     d = d.replace(qpos=m.qpos0)

@@ -204,7 +204,8 @@ class MujocoRollout:
                 fitness += np.where(live, np.nan_to_num(term), 0.0)
                 prev_h = np.where(live, z[:, j], prev_h)
                 max_h = np.where(live, np.fmax(max_h, z[:, j]), max_h)
-            touching = ((out_sensor[:, -1, :] > 0) & flat_active[:, sensor_block]).any(1)
+            if m.nsensor:  # a hand-only model of an empty hand has no touch sensors
+                touching = ((out_sensor[:, -1, :] > 0) & flat_active[:, sensor_block]).any(1)
             state = out_state[:, -1].copy()
 
         q = state[:, qadr:qadr + m.nq]

@@ -198,7 +198,8 @@ def build_spec(cfg: Config, hand=None) -> mujoco.MjSpec:
     opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     opt.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if p.cone == "elliptic"
                 else mujoco.mjtCone.mjCONE_PYRAMIDAL)
-    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON if p.solver == "Newton" else mujoco.mjtSolver.mjSOL_CG
+    opt.solver = (mujoco.mjtSolver.mjSOL_NEWTON if p.solver == "Newton"
+                  else mujoco.mjtSolver.mjSOL_CG)
     opt.iterations = p.iterations
     opt.ls_iterations = p.ls_iterations
     opt.impratio = p.impratio

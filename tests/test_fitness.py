@@ -5,7 +5,15 @@ import pytest
 
 from mjx_gripper.config import Config
 from mjx_gripper.fitness import (
-    DROP, FAIL, HOLD, Outcome, classify, credit, lowest_point, sequence_fitness, step_fitness,
+    DROP,
+    FAIL,
+    HOLD,
+    Outcome,
+    classify,
+    credit,
+    lowest_point,
+    sequence_fitness,
+    step_fitness,
 )
 
 R = 0.05  # palm radius, m

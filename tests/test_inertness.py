@@ -13,11 +13,11 @@ what we see and 100x below the error stale derived fields cause (18% median, NOT
 MJX runs in float32: 1e-2.
 """
 
+import mujoco
 import numpy as np
 import pytest
 from mujoco import mjx
 
-import mujoco
 from mjx_gripper.bench import bench_hands
 from mjx_gripper.config import Config, ObjectConfig
 from mjx_gripper.fitness import HOLD, classify

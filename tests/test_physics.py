@@ -94,3 +94,18 @@ def test_random_hands_never_blow_up(shape):
     for name in ("fitness", "max_height", "final_height", "final_distance", "max_speed"):
         assert np.isfinite(getattr(out, name)).all(), name
     assert out.max_speed.max() < 3.0
+
+
+def test_hand_only_model_of_an_empty_hand_runs():
+    """A model built with only the active blocks of an empty hand has no touch sensors; the
+    script still runs and the object stays on the ground."""
+    from mjx_gripper.mujoco_c import build_hand_model_c
+
+    cfg = cfg_for("sphere", "medium")
+    h = HANDS["empty"]
+    model, idx = build_hand_model_c(cfg, h.active, h.length, h.height)
+    assert model.nsensor == 0
+    out = MujocoRollout(cfg).simulate([model], idx, h.active[None], np.zeros(1),
+                                      np.zeros((1, 2)), np.ones(1))
+    assert classify(out, cfg)[0] == 0 and not out.touched[0]
+    assert abs(out.final_height[0]) < 1e-3
