@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from strategies import valid_genomes
 
 from mjx_gripper import genome as gn
 from mjx_gripper import operators as ops
@@ -35,20 +36,6 @@ def with_ga(cfg: Config, **changes) -> Config:
 # High rates so that the property tests see every operator act.
 CFG_HIGH = with_ga(CFG, mutation_rate=0.5, removal_rate=0.3, addition_rate=0.5, copy_rate=0.5)
 CFG_ZERO = with_ga(CFG, mutation_rate=0.0, removal_rate=0.0, addition_rate=0.0, copy_rate=0.0)
-
-
-def f32(x: float) -> float:
-    return float(np.float32(x))
-
-
-@st.composite
-def valid_genomes(draw, cfg: Config = CFG) -> gn.Genome:
-    """Any valid genome: per-slot depths 0..3, float32 sizes within the bounds."""
-    w = cfg.world
-    lengths = st.floats(f32(w.length_min), f32(w.length_max), width=32)
-    heights = st.floats(f32(w.height_min), f32(w.height_max), width=32)
-    depths = draw(st.lists(st.integers(0, MAX_DEPTH), min_size=N_SLOTS, max_size=N_SLOTS))
-    return gn.from_fingers([[(draw(lengths), draw(heights)) for _ in range(d)] for d in depths])
 
 
 keys = st.integers(0, 2**32 - 1).map(jax.random.key)
