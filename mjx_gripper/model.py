@@ -18,7 +18,7 @@ a genome only changes:
   (`set_const`): without them contact and limit softness would belong to the superset, not to
   the hand (NOTES-MJX.md measured 18% to 100x errors in accelerations).
 
-An inactive block is parked: 1 mm cube on its hinge, mass 1e-6 kg, inertia 1e-12, no actuator
+An inactive block is parked: 1 mm cube on its hinge, mass 1e-9 kg, inertia 1e-12, no actuator
 force, contacts disabled. With the hinge armature it keeps, it neither touches anything nor
 changes the active blocks' dynamics (tests/test_inertness.py measures it).
 
