@@ -194,7 +194,7 @@ DEFAULT_BATCHES = (400, 4000, 16000)
 
 def add_arguments(p) -> None:
     """The `bench` subcommand's options."""
-    from .config import BACKENDS, SHAPES, SIZES  # noqa: F401 (BACKENDS kept for symmetry)
+    from .config import SHAPES, SIZES
 
     p.add_argument("--object", choices=SHAPES, default="capsule",
                    help="object shape (default capsule: 4 samples, as most thesis runs)")
@@ -211,17 +211,3 @@ def add_arguments(p) -> None:
                    help="config override, repeatable (e.g. physics.iterations=10)")
     p.add_argument("--out", metavar="DIR", help=f"results folder (default {RESULTS_DIR})")
 
-
-def main(args) -> int:
-    """Runs `make bench` from parsed arguments."""
-    from .config import load_config
-
-    overrides = {"object.shape": args.object, "object.size": args.size}
-    for item in args.sets:
-        key, _, value = item.partition("=")
-        overrides[key] = value
-    cfg = load_config(overrides=overrides)
-    batches = tuple(int(x) for x in str(args.batches).split(",") if x)
-    run_bench(cfg, batch_sizes=batches, num_steps=args.steps, peer_worlds=args.peer,
-              out_dir=args.out)
-    return 0

@@ -402,7 +402,7 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
 @command("bench", "time the MJX rollout per batch size against the MuJoCo C peer "
          "(writes benchmarks/results/<device>-<date>.json)", add_bench_arguments)
 def bench_command(args: argparse.Namespace) -> int:
-    """`mjx-gripper bench`: bench.main."""
+    """`mjx-gripper bench`: bench.run_bench."""
     prog = "mjx-gripper bench"
     try:
         batches = [int(x) for x in str(args.batches).split(",") if x]
@@ -413,19 +413,18 @@ def bench_command(args: argparse.Namespace) -> int:
                           "400,4000,16000")
     if args.steps < 1 or args.peer < 0:
         return fail(prog, "--steps must be >= 1 and --peer >= 0")
-    overrides = {"object.shape": args.object, "object.size": args.size}
-    for item in args.sets:
-        key, sep, value = item.partition("=")
-        if not sep:
-            return fail(prog, f"--set {item!r}: expected KEY=VALUE")
-        overrides[key] = value
     try:
-        load_config(overrides=overrides)
-    except ConfigError as e:
+        overrides = {"object.shape": args.object, "object.size": args.size,
+                     **parse_sets(args.sets)}
+        cfg = load_config(overrides=overrides)
+    except (ConfigError, UsageError) as e:
         return fail(prog, str(e))
-    from mjx_gripper.bench import main as bench_main
+    with quiet_imports():
+        from mjx_gripper.bench import run_bench
 
-    return bench_main(args)
+    run_bench(cfg, batch_sizes=tuple(batches), num_steps=args.steps, peer_worlds=args.peer,
+              out_dir=args.out)
+    return 0
 
 
 # -------------------------------------------------------------------------------- main

@@ -28,6 +28,7 @@ per-hand `MjModel`s from exactly the same numbers.
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import jax
@@ -216,7 +217,7 @@ def batch_in_axes(m: mjx.Model) -> mjx.Model:
 def apply_genome_c(m: mujoco.MjModel, active, length, height, scale, cfg: Config,
                    idx: SceneIndex) -> mujoco.MjModel:
     """A new MjModel for one hand: same fields as `apply_genome`, then `mj_setConst`."""
-    hand = _copy_model(m)
+    hand = copy.copy(m)  # an independent MjModel (mj_copyModel)
     base = {f: np.array(getattr(m, f)) for f in GENOME_FIELDS}
     fields = hand_fields(np, base, np.asarray(active, bool), np.asarray(length, np.float64),
                          np.asarray(height, np.float64), cfg, idx)
@@ -225,9 +226,3 @@ def apply_genome_c(m: mujoco.MjModel, active, length, height, scale, cfg: Config
         getattr(hand, name)[...] = value
     mujoco.mj_setConst(hand, mujoco.MjData(hand))
     return hand
-
-
-def _copy_model(m: mujoco.MjModel) -> mujoco.MjModel:
-    import copy
-
-    return copy.copy(m)
