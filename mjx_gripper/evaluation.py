@@ -51,6 +51,30 @@ def shard_worlds(arrays: list[np.ndarray]) -> list[jax.Array]:
     return [jax.device_put(a, sharding) for a in arrays]
 
 
+def world_layout(genomes, samples: Samples, cfg: Config) -> tuple[np.ndarray, ...]:
+    """The flat world arrays (rollout.make_rollout's arguments) for every hand of `genomes`
+    (any leading batch shape, flattened to P) in every sample: world = hand x S + sample.
+
+    The object scale is the samples' scale times the config's size against the compiled object;
+    the palm gap is the config's.
+    """
+    from .scene import palm_gap, size_scale
+
+    active = np.asarray(genomes.active, bool)
+    p = int(np.prod(active.shape[:-2]))
+    s = samples.num_samples
+
+    def rep(x):
+        return np.repeat(np.asarray(x).reshape(p, 5, 3), s, axis=0)
+
+    def tile(x):
+        return np.tile(np.asarray(x), (p,) + (1,) * (np.ndim(x) - 1))
+
+    return (rep(active), rep(genomes.length), rep(genomes.height), tile(samples.angle),
+            tile(samples.offset), tile(samples.scale) * size_scale(cfg),
+            np.full(p * s, palm_gap(cfg), np.float32))
+
+
 def resolve_backend(name: str) -> str:
     """'auto' -> 'mjx' with an accelerator, else 'mujoco'."""
     if name != "auto":
@@ -117,17 +141,9 @@ class Evaluator:
 
     def evaluate(self, genomes, samples: Samples) -> Evaluation:
         """Fitness (mean over samples) and per-sample outcomes of every hand in every sample."""
-        active = np.asarray(genomes.active, bool)
-        batch = active.shape[:-2]
-        p = int(np.prod(batch)) if batch else 1
+        batch = np.shape(genomes.active)[:-2]
         s = samples.num_samples
-        flat = lambda x: np.repeat(np.asarray(x).reshape(p, 5, 3), s, axis=0)  # noqa: E731
-        tile = lambda x: np.tile(np.asarray(x), (p,) + (1,) * (np.ndim(x) - 1))  # noqa: E731
-        from .scene import size_scale
-
-        out = self.worlds(flat(active), flat(genomes.length), flat(genomes.height),
-                          tile(samples.angle), tile(samples.offset),
-                          tile(samples.scale) * size_scale(self.cfg))
+        out = self.worlds(*world_layout(genomes, samples, self.cfg))
         out = Outcome(*(np.asarray(x).reshape(batch + (s,)) for x in out))
         return Evaluation(np.asarray(out.fitness, np.float32).mean(-1), out)
 

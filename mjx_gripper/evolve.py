@@ -323,24 +323,13 @@ def evaluate_many(evaluator: Evaluator, populations: list[Genome],
     Each world is independent of the others, so every run's numbers are those it gets alone
     (tests/test_evolve_batch.py checks this bit for bit).
     """
-    from mjx_gripper.scene import palm_gap, size_scale
+    from mjx_gripper.evaluation import world_layout
 
     parts, shapes = [], []
     for pop, cfg in zip(populations, cfgs, strict=True):
         samples = training_samples(cfg)
-        p, s = pop.active.shape[0], samples.num_samples
-
-        def rep(x, s=s):
-            return np.repeat(np.asarray(x), s, axis=0)
-
-        def tile(x, p=p):
-            return np.tile(np.asarray(x), (p,) + (1,) * (np.ndim(x) - 1))
-
-        scale = size_scale(cfg)  # all sizes share the compiled (large) object
-        parts.append((rep(pop.active), rep(pop.length), rep(pop.height), tile(samples.angle),
-                      tile(samples.offset), tile(samples.scale) * scale,
-                      np.full(p * s, palm_gap(cfg), np.float32)))
-        shapes.append((p, s))
+        parts.append(world_layout(pop, samples, cfg))  # sizes share the compiled object
+        shapes.append((pop.active.shape[0], samples.num_samples))
     out = evaluator.worlds(*(np.concatenate(cols) for cols in zip(*parts, strict=True)))
     results, at = [], 0
     for p, s in shapes:
