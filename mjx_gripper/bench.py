@@ -61,11 +61,24 @@ def _device_info():
             "host": platform.node()}
 
 
+def _program_bytes(compiled):
+    """Device memory this executable needs (arguments + outputs + XLA's scratch), from
+    `memory_analysis`; None where the backend does not report it."""
+    try:
+        m = compiled.memory_analysis()
+        return int(m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes)
+    except Exception:  # noqa: BLE001 - not every backend implements it
+        return None
+
+
 def _peak_memory():
     import jax
 
     stats = jax.devices()[0].memory_stats() or {}
     return stats.get("peak_bytes_in_use")
+
+
+SECOND_RUN_BELOW_S = 30.0  # time a second run when the first took less than this
 
 
 def bench_mjx(cfg: Config, num_worlds: int) -> dict:
@@ -79,12 +92,15 @@ def bench_mjx(cfg: Config, num_worlds: int) -> dict:
     t0 = time.perf_counter()
     compiled = ev._rollout.lower(*args).compile()
     compile_s = time.perf_counter() - t0
+    program_bytes = _program_bytes(compiled)
     t0 = time.perf_counter()
     out = jax.block_until_ready(compiled(*args))
     first_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(compiled(*args))
-    run_s = time.perf_counter() - t0
+    run_s = first_s
+    if first_s < SECOND_RUN_BELOW_S:  # one-time costs (allocation, module load) matter here
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(compiled(*args))
+        run_s = time.perf_counter() - t0
     steps = cfg.world.num_steps
     return {
         "backend": "mjx", "worlds": num_worlds, "steps": steps, "compile_s": compile_s,
@@ -93,6 +109,7 @@ def bench_mjx(cfg: Config, num_worlds: int) -> dict:
         "hand_evals_per_s": num_worlds / run_s,
         "unstable": int(np.asarray(out.unstable).sum()),
         "peak_bytes": _peak_memory(),
+        "program_bytes": program_bytes,
     }
 
 
@@ -114,54 +131,76 @@ def bench_peer(cfg: Config, num_worlds: int, num_threads: int = 0) -> dict:
 
 
 def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None = None,
-              peer_worlds: int = 400, out_dir: Path | None = None, log=print) -> dict:
-    """Runs the benchmark, writes the JSON, prints and returns the results."""
+              peer_worlds: int = 400, out_dir: Path | None = None, log=print,
+              time_budget_s: float | None = None) -> dict:
+    """Runs the benchmark, writes the JSON (again after every batch size, so a run cut short
+    keeps what it measured), prints and returns the results. The peer runs first (it is fast);
+    with `time_budget_s`, batch sizes that would start after the budget is spent are skipped
+    and listed under "skipped"."""
     from .jax_setup import enable_compilation_cache
 
+    start = time.monotonic()
     enable_compilation_cache()
     if num_steps:
         cfg = cfg.replace(world=dataclasses.replace(cfg.world, num_steps=num_steps))
     info = _device_info()
     log(f"bench: {cfg.object.shape}/{cfg.object.size} on {info['device_kind']} "
         f"({info['platform']}), {cfg.world.num_steps} steps")
-    rows = []
-    for w in batch_sizes:
-        r = bench_mjx(cfg, w)
-        rows.append(r)
-        log(f"  mjx    W={w:6d}  compile {r['compile_s']:6.1f} s  run {r['run_s']:7.2f} s  "
-            f"{r['env_steps_per_s']:10.0f} env-steps/s")
+    out_dir = Path(out_dir) if out_dir else RESULTS_DIR
+    out_dir.mkdir(parents=True, exist_ok=True)
+    kind = info["device_kind"].replace(" ", "_").replace("/", "_")
+    path = out_dir / f"{kind}-{dt.date.today().isoformat()}.json"
     peer = None
     if peer_worlds:
         peer = bench_peer(cfg, peer_worlds)
         log(f"  mujoco W={peer_worlds:6d}  ({peer['threads']} threads)  "
             f"run {peer['run_s']:7.2f} s  {peer['env_steps_per_s']:10.0f} env-steps/s")
-    full = 4000
-    gen = [r for r in rows if r["worlds"] == 400]
-    best = max(rows, key=lambda r: r["env_steps_per_s"])
-    result = {
-        "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-        "device": info,
-        "object": {"shape": cfg.object.shape, "size": cfg.object.size},
-        "mjx": rows,
-        "peer": peer,
-        "seconds_per_generation_100x4": (gen[0]["run_s"] * full / cfg.world.num_steps
-                                         if gen else None),
-        "best_env_steps_per_s": best["env_steps_per_s"],
-        "speedup_vs_peer": (best["env_steps_per_s"] / peer["env_steps_per_s"]
-                            if peer else None),
-        "versions": _versions(),
-    }
-    out_dir = Path(out_dir) if out_dir else RESULTS_DIR
-    out_dir.mkdir(parents=True, exist_ok=True)
-    kind = info["device_kind"].replace(" ", "_").replace("/", "_")
-    path = out_dir / f"{kind}-{dt.date.today().isoformat()}.json"
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(result, indent=2))
-    os.replace(tmp, path)
+    rows, skipped = [], []
+    result = _summary(cfg, info, rows, peer, skipped)
+    for w in batch_sizes:
+        if time_budget_s is not None and time.monotonic() - start > time_budget_s:
+            skipped.append(w)
+            log(f"  mjx    W={w:6d}  skipped: time budget of {time_budget_s:.0f} s spent")
+            continue
+        r = bench_mjx(cfg, w)
+        rows.append(r)
+        log(f"  mjx    W={w:6d}  compile {r['compile_s']:6.1f} s  run {r['run_s']:7.2f} s  "
+            f"{r['env_steps_per_s']:10.0f} env-steps/s")
+        result = _summary(cfg, info, rows, peer, skipped)
+        _write_json(path, result)
+    _write_json(path, result)
     log(_table(result))
     log(f"wrote {path}")
     result["path"] = str(path)
     return result
+
+
+def _summary(cfg: Config, info: dict, rows: list, peer: dict | None, skipped: list) -> dict:
+    full = 4000
+    gen = [r for r in rows if r["worlds"] == 400]
+    best = max(rows, key=lambda r: r["env_steps_per_s"]) if rows else None
+    return {
+        "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        "device": info,
+        "object": {"shape": cfg.object.shape, "size": cfg.object.size},
+        "physics": dataclasses.asdict(cfg.physics),
+        "timestep": cfg.world.timestep,
+        "mjx": sorted(rows, key=lambda r: r["worlds"]),
+        "skipped": list(skipped),
+        "peer": peer,
+        "seconds_per_generation_100x4": (gen[0]["run_s"] * full / cfg.world.num_steps
+                                         if gen else None),
+        "best_env_steps_per_s": best["env_steps_per_s"] if best else None,
+        "speedup_vs_peer": (best["env_steps_per_s"] / peer["env_steps_per_s"]
+                            if peer and best else None),
+        "versions": _versions(),
+    }
+
+
+def _write_json(path: Path, result: dict) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(result, indent=2))
+    os.replace(tmp, path)
 
 
 def _versions() -> dict:
@@ -173,19 +212,22 @@ def _versions() -> dict:
 
 def _table(r: dict) -> str:
     lines = [f"{'backend':8s} {'worlds':>7s} {'steps':>6s} {'compile s':>10s} {'run s':>8s} "
-             f"{'env-steps/s':>12s} {'hand-evals/s':>13s} {'peak MiB':>9s}"]
+             f"{'env-steps/s':>12s} {'hand-evals/s':>13s} {'peak MiB':>9s} {'prog MiB':>9s}"]
     for x in r["mjx"] + ([r["peer"]] if r["peer"] else []):
         peak = x.get("peak_bytes")
         lines.append(
             f"{x['backend']:8s} {x['worlds']:7d} {x['steps']:6d} "
             f"{x.get('compile_s', float('nan')):10.1f} {x['run_s']:8.2f} "
             f"{x['env_steps_per_s']:12.0f} {x['hand_evals_per_s']:13.1f} "
-            f"{(peak / 2**20 if peak else float('nan')):9.0f}")
+            f"{(peak / 2**20 if peak else float('nan')):9.0f} "
+            f"{(x['program_bytes'] / 2**20 if x.get('program_bytes') else float('nan')):9.0f}")
     if r["seconds_per_generation_100x4"]:
         lines.append(f"seconds per generation (100 x 4, 4000 steps): "
                      f"{r['seconds_per_generation_100x4']:.1f}")
     if r["speedup_vs_peer"]:
         lines.append(f"best MJX / MuJoCo C peer: {r['speedup_vs_peer']:.2f}x")
+    if r.get("skipped"):
+        lines.append(f"skipped (time budget): {r['skipped']}")
     return "\n".join(lines)
 
 
@@ -210,4 +252,6 @@ def add_arguments(p) -> None:
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="config override, repeatable (e.g. physics.iterations=10)")
     p.add_argument("--out", metavar="DIR", help=f"results folder (default {RESULTS_DIR})")
+    p.add_argument("--budget", type=float, default=None, metavar="SECONDS",
+                   help="skip batch sizes that would start after this many seconds")
 
