@@ -81,14 +81,15 @@ def _peak_memory():
 SECOND_RUN_BELOW_S = 30.0  # time a second run when the first took less than this
 
 
-def bench_mjx(cfg: Config, num_worlds: int) -> dict:
-    """Compile and run the MJX rollout once for `num_worlds` worlds; timings in seconds."""
+def bench_mjx(cfg: Config, num_worlds: int, backend: str = "mjx") -> dict:
+    """Compile and run the MJX rollout once for `num_worlds` worlds; timings in seconds.
+    `backend`: "mjx" (MJX's JAX implementation) or "warp" (MJX with MuJoCo Warp)."""
     import jax
 
-    from .evaluation import Evaluator, shard_worlds
+    from .evaluation import Evaluator
 
-    ev = Evaluator(cfg, backend="mjx")
-    args = shard_worlds(list(bench_worlds(cfg, num_worlds)))
+    ev = Evaluator(cfg, backend=backend)
+    args = ev.device_args(bench_worlds(cfg, num_worlds))
     t0 = time.perf_counter()
     compiled = ev._rollout.lower(*args).compile()
     compile_s = time.perf_counter() - t0
@@ -103,7 +104,7 @@ def bench_mjx(cfg: Config, num_worlds: int) -> dict:
         run_s = time.perf_counter() - t0
     steps = cfg.world.num_steps
     return {
-        "backend": "mjx", "worlds": num_worlds, "steps": steps, "compile_s": compile_s,
+        "backend": backend, "worlds": num_worlds, "steps": steps, "compile_s": compile_s,
         "first_run_s": first_s, "run_s": run_s,
         "env_steps_per_s": num_worlds * steps / run_s,
         "hand_evals_per_s": num_worlds / run_s,
@@ -132,7 +133,7 @@ def bench_peer(cfg: Config, num_worlds: int, num_threads: int = 0) -> dict:
 
 def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None = None,
               peer_worlds: int = 400, out_dir: Path | None = None, log=print,
-              time_budget_s: float | None = None) -> dict:
+              time_budget_s: float | None = None, backend: str = "mjx") -> dict:
     """Runs the benchmark, writes the JSON (again after every batch size, so a run cut short
     keeps what it measured), prints and returns the results. The peer runs first (it is fast);
     with `time_budget_s`, batch sizes that would start after the budget is spent are skipped
@@ -149,7 +150,8 @@ def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None
     out_dir = Path(out_dir) if out_dir else RESULTS_DIR
     out_dir.mkdir(parents=True, exist_ok=True)
     kind = info["device_kind"].replace(" ", "_").replace("/", "_")
-    path = out_dir / f"{kind}-{dt.date.today().isoformat()}.json"
+    tag = "" if backend == "mjx" else f"-{backend}"
+    path = out_dir / f"{kind}{tag}-{dt.date.today().isoformat()}.json"
     peer = None
     if peer_worlds:
         peer = bench_peer(cfg, peer_worlds)
@@ -160,11 +162,11 @@ def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None
     for w in batch_sizes:
         if time_budget_s is not None and time.monotonic() - start > time_budget_s:
             skipped.append(w)
-            log(f"  mjx    W={w:6d}  skipped: time budget of {time_budget_s:.0f} s spent")
+            log(f"  {backend:6s} W={w:6d}  skipped: time budget of {time_budget_s:.0f} s spent")
             continue
-        r = bench_mjx(cfg, w)
+        r = bench_mjx(cfg, w, backend)
         rows.append(r)
-        log(f"  mjx    W={w:6d}  compile {r['compile_s']:6.1f} s  run {r['run_s']:7.2f} s  "
+        log(f"  {backend:6s} W={w:6d}  compile {r['compile_s']:6.1f} s  run {r['run_s']:7.2f} s  "
             f"{r['env_steps_per_s']:10.0f} env-steps/s")
         result = _summary(cfg, info, rows, peer, skipped)
         _write_json(path, result)
@@ -249,6 +251,9 @@ def add_arguments(p) -> None:
                         "contact phase is measured; per-step rates scale to 4000)")
     p.add_argument("--peer", type=int, default=400, metavar="W",
                    help="worlds for the MuJoCo C peer on all cores (0: skip; default 400)")
+    p.add_argument("--backend", choices=("mjx", "warp"), default="mjx",
+                   help="MJX implementation timed against the peer: mjx (MJX's JAX backend, "
+                        "default) or warp (MuJoCo Warp through MJX; needs warp-lang)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="config override, repeatable (e.g. physics.iterations=10)")
     p.add_argument("--out", metavar="DIR", help=f"results folder (default {RESULTS_DIR})")

@@ -423,7 +423,7 @@ def bench_command(args: argparse.Namespace) -> int:
         from mjx_gripper.bench import run_bench
 
     run_bench(cfg, batch_sizes=tuple(batches), num_steps=args.steps, peer_worlds=args.peer,
-              out_dir=args.out, time_budget_s=args.budget)
+              out_dir=args.out, time_budget_s=args.budget, backend=args.backend)
     return 0
 
 

@@ -18,7 +18,7 @@ from typing import Any
 
 SHAPES = ("capsule", "cylinder", "box", "sphere")
 SIZES = ("small", "medium", "large")
-BACKENDS = ("auto", "mjx", "mujoco")
+BACKENDS = ("auto", "mjx", "warp", "mujoco")
 CONES = ("pyramidal", "elliptic")
 SOLVERS = ("Newton", "CG")
 
@@ -142,7 +142,7 @@ class RunConfig:
     """Where and how a run executes."""
 
     seed: int = 0
-    backend: str = "auto"  # auto: MJX on a GPU, MuJoCo C on a CPU
+    backend: str = "auto"  # auto: MJX on a GPU, MuJoCo C on a CPU; warp: MJX impl="warp"
     out_dir: str = "runs"
     checkpoint_every: int = 1  # generations
     num_threads: int = 0  # MuJoCo C backend threads, 0 = one per core

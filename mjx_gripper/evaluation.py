@@ -4,6 +4,9 @@ The backends (config `run.backend`):
 - `mjx`: the jit/vmap rollout of `rollout.py` on the default JAX device (GPU, or the JAX CPU
   backend in CI). Compiles once per object shape and number of worlds, never per genome; the
   persistent compilation cache (`jax_setup.py`) keeps compiled rollouts across processes.
+- `warp`: the same rollout with MJX's MuJoCo Warp implementation (`impl="warp"`: contacts made
+  dynamically, not one slot per pair per step); needs the `warp-lang` package (`pip install
+  mjx-gripper[warp]`) and a CUDA GPU (Warp's CPU device works too, slowly).
 - `mujoco`: classic MuJoCo C through `mujoco.rollout` on all CPU cores (`mujoco_c.py`), the
   same scene, genome fields, script and fitness. Hundreds of times faster than MJX on a CPU.
 - `auto`: MJX where JAX has a GPU/TPU, MuJoCo C otherwise.
@@ -91,23 +94,31 @@ class Evaluator:
         enable_compilation_cache()
         self.cfg = cfg
         self.backend = resolve_backend(backend or cfg.run.backend)
-        if self.backend == "mjx":
+        if self.backend in ("mjx", "warp"):
             from mujoco import mjx
 
-            from .rollout import initial_qpos, make_rollout
+            from .rollout import initial_qpos, make_rollout, warp_model
             from .scene import build_model
 
             m, self.idx = build_model(cfg)
             self._mx = mjx.put_model(m)
+            warp = self._warp = None
+            if self.backend == "warp":
+                try:
+                    warp = self._warp = warp_model(
+                        cfg, mjx.make_data(self._mx)._impl.contact.dist.shape[0])
+                except ImportError as e:
+                    raise RuntimeError("run.backend = 'warp' needs the warp-lang package "
+                                       "(pip install 'warp-lang==1.18.0')") from e
             self._rollout = jax.jit(make_rollout(cfg, self._mx, self.idx,
-                                                 initial_qpos(m, cfg, self.idx)))
+                                                 initial_qpos(m, cfg, self.idx), warp))
         elif self.backend == "mujoco":
             from .mujoco_c import MujocoRollout
 
             self._c = MujocoRollout(cfg, cfg.run.num_threads)
             self.idx = self._c.idx
         else:
-            raise ValueError(f"backend {self.backend!r}: expected one of auto, mjx, mujoco")
+            raise ValueError(f"backend {self.backend!r}: expected one of auto, mjx, warp, mujoco")
 
     def worlds(self, active, length, height, angle, offset, scale, gap=None) -> Outcome:
         """Runs W independent worlds (flat arrays, see rollout.make_rollout); numpy Outcome.
@@ -128,16 +139,22 @@ class Evaluator:
                            np.asarray(angle), np.asarray(offset), np.asarray(scale), gap)
         args = [np.asarray(active, bool)] + [np.asarray(x, np.float32) for x in
                                              (length, height, angle, offset, scale, gap)]
-        args = shard_worlds(args)
+        args = self.device_args(args)
         out = jax.device_get(self._rollout(*args))
         return Outcome(*(np.asarray(x)[:n] for x in out))
 
-    def lower(self, num_worlds: int):
-        """The MJX rollout lowered for `num_worlds` worlds (for compile timing in benchmarks)."""
-        w = num_worlds
-        z3 = jnp.zeros((w, 5, 3), jnp.float32)
-        return self._rollout.lower(jnp.zeros((w, 5, 3), bool), z3, z3, jnp.zeros(w),
-                                   jnp.zeros((w, 2)), jnp.ones(w), jnp.zeros(w))
+    def device_args(self, arrays) -> list:
+        """World arrays on the device(s), plus what the implementation needs beside them (the
+        Warp data template sized for these worlds). MJX's JAX backend shards the worlds over
+        all local devices; Warp runs on the first."""
+        if self._warp is None:
+            return shard_worlds(list(arrays))
+        from .rollout import warp_data
+
+        n = np.shape(arrays[0])[0]
+        if getattr(self, "_warp_data_n", None) != n:
+            self._warp_data, self._warp_data_n = warp_data(self._warp, n), n
+        return [jnp.asarray(a) for a in arrays] + [self._warp_data]
 
     def evaluate(self, genomes, samples: Samples) -> Evaluation:
         """Fitness (mean over samples) and per-sample outcomes of every hand in every sample."""

@@ -10,10 +10,19 @@ Inside a world: an outer `lax.scan` over control periods takes the script's deci
 the thesis fitness every step (`fitness.py`). No Python control flow depends on traced values.
 A world whose state goes non-finite or runs away is flagged `unstable`, reset to its start so the
 solver stays cheap, and scored `fitness.unstable_fitness`.
+
+Two MJX implementations run the same rollout (`impl`): MJX's JAX backend (default; every contact
+slot of the explicit pairs is computed every step) and MuJoCo Warp (`impl="warp"`, needs the
+`warp-lang` package and a CUDA GPU or Warp's CPU device; contacts are made dynamically into one
+buffer shared by all worlds). The genome and derived fields are computed the same way (in JAX,
+on the JAX-backend model) and written into the Warp model's batched fields. Block-object touch
+comes from the JAX backend's contact array, or from per-block contact sensors under Warp (the
+MuJoCo C backend's sensors, `mujoco_c.build_model_c`).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import jax
@@ -24,7 +33,7 @@ from mujoco import mjx
 from . import controller as ctl
 from .config import Config
 from .fitness import Outcome, lowest_point, step_fitness
-from .model import apply_genome, batch_in_axes
+from .model import DERIVED_FIELDS, GENOME_FIELDS, apply_genome, batch_in_axes
 from .scene import SceneIndex
 from .types import MAX_DEPTH, N_SLOTS
 
@@ -50,8 +59,42 @@ def initial_qpos(m, cfg: Config, idx: SceneIndex) -> np.ndarray:
     return q
 
 
-def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarray):
-    """Returns rollout(active, length, height, angle, offset, scale, gap) -> Outcome on W worlds.
+@dataclass(frozen=True)
+class WarpModel:
+    """What the MuJoCo Warp rollout needs beside the JAX-backend model: the superset with one
+    contact sensor per block (`mujoco_c.build_model_c`) as an MjModel and as an MJX Warp model,
+    and the contact and constraint capacity per world."""
+
+    mj_model: object  # mujoco.MjModel
+    model: mjx.Model  # mjx.put_model(mj_model, impl="warp")
+    contacts_per_world: int
+    constraints_per_world: int
+
+
+def warp_model(cfg: Config, contacts_per_world: int) -> WarpModel:
+    """The Warp-side model for `cfg` (imports warp; raises ImportError without it)."""
+    import warp  # noqa: F401 - a clear ImportError here rather than deep inside MJX
+
+    from .mujoco_c import build_model_c
+
+    mc, _ = build_model_c(cfg)
+    # condim-4 elliptic contacts take 4 rows each; joint limits and the slide add a few
+    return WarpModel(mc, mjx.put_model(mc, impl="warp"), contacts_per_world,
+                     4 * contacts_per_world + 2 * mc.njnt + 8)
+
+
+def warp_data(warp: WarpModel, num_worlds: int) -> mjx.Data:
+    """The Warp data template for `num_worlds` worlds (one world's state; contact and
+    constraint buffers sized for all of them). Made on the host, outside jit."""
+    return mjx.make_data(warp.mj_model, impl="warp",
+                         naconmax=num_worlds * warp.contacts_per_world,
+                         njmax=warp.constraints_per_world)
+
+
+def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarray,
+                 warp: WarpModel | None = None):
+    """Returns rollout(active, length, height, angle, offset, scale, gap[, d_init]) -> Outcome
+    on W worlds (with `warp`, d_init = `warp_data(warp, W)` is required).
 
     Args of the returned function (W worlds): active bool[W, 5, 3]; length, height
     float32[W, 5, 3] m; angle float32[W] rad; offset float32[W, 2] m; scale float32[W] (object
@@ -69,17 +112,31 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
     geom_block = jnp.asarray(geom_block)
     block_act = np.asarray(idx.block_actuator.reshape(-1))
     palm_qpos = np.asarray(idx.block_qpos[:, 0])
+    if warp is not None:
+        mc = warp.mj_model
+        # contact sensor of block (s, d) -> its sensordata entry ('found', one slot each)
+        sensor_adr = np.asarray([mc.sensor_adr[mc.sensor(f"touch_{s}_{d}").id]
+                                 for s in range(N_SLOTS) for d in range(MAX_DEPTH)])
 
-    def one_world(model, active, angle, offset, scale, gap):
+    def reset_where(unstable, d0, d):
+        if warp is None:
+            return jax.tree_util.tree_map(lambda a, b: jnp.where(unstable, a, b), d0, d)
+        # Warp's contact and constraint buffers are shared by all worlds: reset the state only
+        return d.replace(**{k: jnp.where(unstable, getattr(d0, k), getattr(d, k))
+                            for k in ("qpos", "qvel", "act", "ctrl", "qacc_warmstart")})
+
+    def one_world(model, d_init, active, angle, offset, scale, gap):
         half = half0 * scale
         pose = ctl.object_pose(jnp, idx.shape, angle, offset, half)
         slide0 = ctl.slide_start(jnp, idx.shape, angle, half, idx.palm_height, gap)
         q0 = jnp.asarray(qpos_init, jnp.float32).at[idx.slide_qpos].set(slide0)
-        d0 = mjx.make_data(model).replace(qpos=q0)
+        d0 = (mjx.make_data(model) if d_init is None else d_init).replace(qpos=q0)
         d0 = mjx.forward(model, d0)
         flat_active = active.reshape(-1)
 
         def touching(d):
+            if warp is not None:
+                return jnp.any((d.sensordata[sensor_adr] > 0) & flat_active)
             con = d._impl.contact
             g1, g2 = con.geom[:, 0], con.geom[:, 1]
             blk = jnp.where(g1 == idx.object_geom, geom_block[g2],
@@ -115,7 +172,7 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
             unstable = carry.unstable | bad
             speed = jnp.where(carry.script.phase == ctl.CLOSE,
                               jnp.linalg.norm(d.qvel[od:od + 3]), 0.0)
-            d = jax.tree_util.tree_map(lambda a, b: jnp.where(unstable, a, b), d0, d)
+            d = reset_where(unstable, d0, d)
             script, joint_target, slide_target, appear = ctl.script_step(
                 jnp, carry.script, t, d.qpos[palm_qpos], active[:, 0], touching(d), slide0, cfg)
             qpos = jnp.where(appear, d.qpos.at[oq:oq + 7].set(pose), d.qpos)
@@ -156,11 +213,18 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
             max_speed=carry.max_speed,
         )
 
-    def rollout(active, length, height, angle, offset, scale, gap):
+    def rollout(active, length, height, angle, offset, scale, gap, d_init=None):
         axes = batch_in_axes(m)
         models = jax.vmap(lambda a, ln, h, s: apply_genome(m, a, ln, h, s, cfg, idx),
                           out_axes=axes)(active, length, height, scale)
-        return jax.vmap(one_world, in_axes=(axes, 0, 0, 0, 0, 0))(
-            models, active, angle, offset, scale, gap)
+        if warp is not None:
+            n = active.shape[0]
+            mw = warp.model
+            models = mw.replace(**{f: getattr(models, f).reshape((n,) + getattr(mw, f).shape)
+                                   for f in GENOME_FIELDS + DERIVED_FIELDS})
+            axes = jax.tree_util.tree_map(lambda _: None, mw).replace(
+                **{f: 0 for f in GENOME_FIELDS + DERIVED_FIELDS})
+        return jax.vmap(one_world, in_axes=(axes, None, 0, 0, 0, 0, 0))(
+            models, d_init, active, angle, offset, scale, gap)
 
     return rollout
