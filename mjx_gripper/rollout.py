@@ -73,7 +73,9 @@ class WarpModel:
 
 def warp_model(cfg: Config, contacts_per_world: int) -> WarpModel:
     """The Warp-side model for `cfg` (imports warp; raises ImportError without it)."""
-    import warp  # noqa: F401 - a clear ImportError here rather than deep inside MJX
+    import warp  # a clear ImportError here rather than deep inside MJX
+
+    warp.config.quiet = True  # no per-kernel load messages
 
     from .mujoco_c import build_model_c
 
