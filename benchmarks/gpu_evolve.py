@@ -33,7 +33,7 @@ def cfg(i, tag, g=gens):
 
 
 cfgs = [cfg(i, "batch") for i in range(n_runs)]
-ev = Evaluator(cfgs[0], backend="mjx")
+ev = Evaluator(cfgs[0], backend=cfgs[0].run.backend)
 stamps = []
 t0 = time.perf_counter()
 res = evolve.run_many(cfgs, progress=lambda line: stamps.append((time.perf_counter(), line)),
@@ -44,7 +44,8 @@ secs = [r["seconds"] for r in rows]
 steady = sum(secs[2:]) / max(1, len(secs) - 2)
 samples = 1 if shape == "sphere" else 4
 result = {
-    "device": jax.devices()[0].device_kind, "shape": shape, "runs": n_runs,
+    "device": jax.devices()[0].device_kind, "backend": ev.backend, "shape": shape,
+    "runs": n_runs,
     "worlds_per_call": n_runs * 100 * samples, "steps": steps, "generations": gens,
     "total_s": total, "gen_seconds": secs,
     "steady_s_per_gen": steady,
