@@ -129,7 +129,8 @@ def device_name(backend: str, cfg: Config) -> str:
         threads = cfg.run.num_threads or os.cpu_count() or 1
         return f"cpu (MuJoCo C, {threads} thread{'s' if threads > 1 else ''})"
     device = jax.devices()[0]
-    return f"{device.platform}:{device.id} ({device.device_kind})"
+    impl = ", MuJoCo Warp" if backend == "warp" else ""
+    return f"{device.platform}:{device.id} ({device.device_kind}{impl})"
 
 
 def _duration(seconds: float) -> str:

@@ -328,7 +328,7 @@ class Evaluators:
         ev = self.get(ts.cfg)
         samples = ts.samples
         s = samples.num_samples
-        if ev.backend == "mjx":
+        if ev.backend in ("mjx", "warp"):
             samples = _pad(samples, max(_pow2(s), self.min_worlds))
         out = ev.evaluate(genome, samples).outcome
         return Outcome(*(np.asarray(x)[:s] for x in out)), ev.backend
