@@ -1,0 +1,107 @@
+"""Where a step's time goes, by ablation (run on the GPU machine; results to OUTDIR).
+
+Usage: python benchmarks/gpu_profile.py OUTDIR WORLDS [SHAPE] [SIZE]
+
+Takes W bench hands (bench.bench_worlds) to mid-grasp on MJX's JAX backend (the full rollout's
+first 300 steps are replaced by stepping the plain model with the fingers closing), then times,
+per step on those W states, median of 3 timed scans of 50 steps each after a warm-up:
+  step          mjx.step (the whole step)
+  forward       mjx.forward (everything but integration)
+  collision     kinematics + mjx.collision (the contact slots only)
+  no_contact    mjx.step with contacts disabled (what the dynamics cost without them)
+  solver_1      mjx.step with 1 solver and 1 line-search iteration (the rest is solver)
+Prints a table and writes OUTDIR/profile-<shape>-<W>.json.
+"""
+import copy
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from mjx_gripper.bench import bench_worlds
+from mjx_gripper.config import load_config
+from mjx_gripper.model import apply_genome, batch_in_axes
+from mjx_gripper.rollout import initial_qpos
+from mjx_gripper.scene import build_model
+
+out = Path(sys.argv[1])
+w = int(sys.argv[2])
+shape = sys.argv[3] if len(sys.argv) > 3 else "capsule"
+size = sys.argv[4] if len(sys.argv) > 4 else "large"
+cfg = load_config(overrides={"object.shape": shape, "object.size": size})
+m, idx = build_model(cfg)
+active, length, height, angle, offset, scale, gap = bench_worlds(cfg, w)
+q0 = initial_qpos(m, cfg, idx)
+
+
+def models_for(mj):
+    mx = mjx.put_model(mj)
+    axes = batch_in_axes(mx)
+    return jax.jit(jax.vmap(lambda a, ln, h, s: apply_genome(mx, a, ln, h, s, cfg, idx),
+                            out_axes=axes))(active, length, height, scale), axes
+
+
+models, axes = models_for(m)
+ctrl = np.zeros(m.nu, np.float32)
+ctrl[np.asarray(idx.block_actuator).reshape(-1)] = 1.0  # close every hinge
+
+
+@jax.jit
+def start(models):
+    def one(model):
+        d = mjx.make_data(model).replace(qpos=jnp.asarray(q0, jnp.float32),
+                                         ctrl=jnp.asarray(ctrl))
+        d = jax.lax.scan(lambda d, _: (mjx.step(model, d), None), d, None, length=300)[0]
+        return d
+    return jax.vmap(one, in_axes=(axes,))(models)
+
+
+t0 = time.perf_counter()
+d = jax.block_until_ready(start(models))
+setup_s = time.perf_counter() - t0
+
+
+def timed(fn, mods, ax=axes, n=50):
+    f = jax.jit(lambda mods, d: jax.vmap(
+        lambda mo, dd: jax.lax.scan(lambda x, _: (fn(mo, x), None), dd, None, length=n)[0],
+        in_axes=(ax, 0))(mods, d))
+    t0 = time.perf_counter()
+    jax.block_until_ready(f(mods, d))
+    compile_s = time.perf_counter() - t0
+    runs = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        jax.block_until_ready(f(mods, d))
+        runs.append(time.perf_counter() - t0)
+    return {"compile_and_first_s": compile_s, "ms_per_step": 1e3 * float(np.median(runs)) / n}
+
+
+def collision(mo, dd):
+    dd = mjx.kinematics(mo, dd)
+    return mjx.collision(mo, dd)
+
+
+res = {"device": jax.devices()[0].device_kind, "shape": shape, "size": size, "worlds": w,
+       "contact_slots": int(mjx.make_data(mjx.put_model(m))._impl.contact.dist.shape[0]),
+       "setup_300_steps_s": setup_s}
+res["step"] = timed(mjx.step, models)
+res["forward"] = timed(mjx.forward, models)
+res["collision"] = timed(collision, models)
+m_nc = copy.copy(m)  # build_model is cached: change a copy
+m_nc.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+res["no_contact"] = timed(mjx.step, *models_for(m_nc))
+m_s1 = copy.copy(m)
+m_s1.opt.iterations, m_s1.opt.ls_iterations = 1, 1
+res["solver_1"] = timed(mjx.step, *models_for(m_s1))
+print(f"{res['device']}  {shape}/{size}  W={w}  slots/world={res['contact_slots']}")
+for k in ("step", "forward", "collision", "no_contact", "solver_1"):
+    r = res[k]
+    print(f"  {k:11s} {r['ms_per_step']:8.2f} ms/step  "
+          f"{w / r['ms_per_step'] * 1e3:12.0f} env-steps/s  (compile+first {r['compile_and_first_s']:.0f} s)")
+(out / f"profile-{shape}-{w}.json").write_text(json.dumps(res, indent=1))
