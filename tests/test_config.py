@@ -25,7 +25,7 @@ def test_default_file_equals_dataclass_defaults():
 BAD_VALUES = [
     ("object.shape", "cube", ["object.shape", "'cube'", "capsule, cylinder, box, sphere"]),
     ("object.size", "huge", ["object.size", "small, medium, large"]),
-    ("run.backend", "gpu", ["run.backend", "auto, mjx, mujoco"]),
+    ("run.backend", "gpu", ["run.backend", "auto, mjx, warp, mujoco"]),
     ("physics.cone", "round", ["physics.cone", "pyramidal, elliptic"]),
     ("physics.solver", "PGS", ["physics.solver", "Newton, CG"]),
     ("physics.condim", "5", ["physics.condim", "3, 4, 6"]),
