@@ -9,6 +9,6 @@ python3 -c "import warp; warp.init(); print('warp', warp.__version__)" 2>&1 | ta
 timeout $(left 330) python3 -m mjx_gripper bench --backend warp --object capsule --size large \
     --batches 4000,16000,400 --steps 600 --peer 0 --budget 200 --out $OUT 2>&1 \
     | grep -v "^Warp\|^   \|Module" | tee $OUT/bench-warp.log
-[ $(left 540) -gt 60 ] && timeout $(left 540) python3 benchmarks/backend_check.py $OUT warp,mjx 60 2>&1 \
+[ $(left 540) -gt 60 ] && timeout $(left 540) python3 benchmarks/backend_check.py $OUT warp 60 2>&1 \
     | grep -v "^Warp\|^   \|Module" | tee $OUT/check.log
 echo "call B done after $(( $(date +%s) - start )) s"
