@@ -6,9 +6,9 @@ left() { echo $(( $1 - ($(date +%s) - start) )); }
 test -d /tmp/site/mujoco -a -f /tmp/wp/part1 || { echo "COLD: machine was not kept warm"; exit 3; }
 cat /tmp/wp/part1 .wp2/part2 | xz -dc | tar x -C /tmp/site || exit 4
 python3 -c "import warp; warp.init(); print('warp', warp.__version__)" 2>&1 | tail -3
-timeout $(left 330) python3 -m mjx_gripper bench --backend warp --object capsule --size large \
-    --batches 4000,16000,400 --steps 600 --peer 0 --budget 200 --out $OUT 2>&1 \
+timeout $(left 200) python3 -m mjx_gripper bench --backend warp --object capsule --size large \
+    --batches 4000,16000,400 --steps 600 --peer 0 --budget 120 --out $OUT 2>&1 \
     | grep -v "^Warp\|^   \|Module" | tee $OUT/bench-warp.log
-[ $(left 540) -gt 60 ] && timeout $(left 540) python3 benchmarks/backend_check.py $OUT warp 60 2>&1 \
+[ $(left 300) -gt 60 ] && timeout $(left 300) python3 benchmarks/backend_check.py $OUT warp 60 2>&1 \
     | grep -v "^Warp\|^   \|Module" | tee $OUT/check.log
 echo "call B done after $(( $(date +%s) - start )) s"
