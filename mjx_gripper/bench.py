@@ -158,7 +158,6 @@ def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None
         log(f"  mujoco W={peer_worlds:6d}  ({peer['threads']} threads)  "
             f"run {peer['run_s']:7.2f} s  {peer['env_steps_per_s']:10.0f} env-steps/s")
     rows, skipped = [], []
-    result = _summary(cfg, info, rows, peer, skipped)
     for w in batch_sizes:
         if time_budget_s is not None and time.monotonic() - start > time_budget_s:
             skipped.append(w)
@@ -168,8 +167,8 @@ def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None
         rows.append(r)
         log(f"  {backend:6s} W={w:6d}  compile {r['compile_s']:6.1f} s  run {r['run_s']:7.2f} s  "
             f"{r['env_steps_per_s']:10.0f} env-steps/s")
-        result = _summary(cfg, info, rows, peer, skipped)
-        _write_json(path, result)
+        _write_json(path, _summary(cfg, info, rows, peer, skipped))
+    result = _summary(cfg, info, rows, peer, skipped)
     _write_json(path, result)
     log(_table(result))
     log(f"wrote {path}")
