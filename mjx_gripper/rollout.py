@@ -224,8 +224,7 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
             mw = warp.model
             models = mw.replace(**{f: getattr(models, f).reshape((n,) + getattr(mw, f).shape)
                                    for f in GENOME_FIELDS + DERIVED_FIELDS})
-            axes = jax.tree_util.tree_map(lambda _: None, mw).replace(
-                **{f: 0 for f in GENOME_FIELDS + DERIVED_FIELDS})
+            axes = batch_in_axes(mw)
         return jax.vmap(one_world, in_axes=(axes, None, 0, 0, 0, 0, 0))(
             models, d_init, active, angle, offset, scale, gap)
 
