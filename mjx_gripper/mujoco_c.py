@@ -46,6 +46,17 @@ def _add_touch_sensors(spec: mujoco.MjSpec, present) -> None:
             sn.intprm[2] = 1  # one slot
 
 
+def touch_sensors(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """The touch sensors of a model built with `_add_touch_sensors`: their sensordata
+    addresses and the flat block index (slot x MAX_DEPTH + depth) each one watches."""
+    adr, block = [], []
+    for i in range(m.nsensor):
+        _, s, d = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SENSOR, i).split("_")
+        adr.append(m.sensor_adr[i])
+        block.append(int(s) * MAX_DEPTH + int(d))
+    return np.asarray(adr, int), np.asarray(block, int)
+
+
 @functools.lru_cache(maxsize=16)
 def build_model_c(cfg: Config) -> tuple[mujoco.MjModel, SceneIndex]:
     """The superset MjModel with one contact sensor per block (object vs block, 'found')."""
@@ -150,10 +161,7 @@ class MujocoRollout:
         block_act = idx.block_actuator.reshape(-1)
         block_act = block_act[block_act >= 0]
         palm_qpos = np.maximum(idx.block_qpos[:, 0], 0)  # absent slots are masked by `active`
-        sensor_block = np.array([
-            int(name[6]) * MAX_DEPTH + int(name[8])
-            for name in (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SENSOR, i)
-                         for i in range(m.nsensor))])
+        sensor_adr, sensor_block = touch_sensors(m)
         flat_active = active.reshape(n_world, -1)
         control = np.zeros((n_world, n_sub, m.nu))
         warm = np.zeros((n_world, m.nv))
@@ -205,7 +213,8 @@ class MujocoRollout:
                 prev_h = np.where(live, z[:, j], prev_h)
                 max_h = np.where(live, np.fmax(max_h, z[:, j]), max_h)
             if m.nsensor:  # a hand-only model of an empty hand has no touch sensors
-                touching = ((out_sensor[:, -1, :] > 0) & flat_active[:, sensor_block]).any(1)
+                touching = ((out_sensor[:, -1, sensor_adr] > 0)
+                            & flat_active[:, sensor_block]).any(1)
             state = out_state[:, -1].copy()
 
         q = state[:, qadr:qadr + m.nq]

@@ -115,10 +115,9 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
     block_act = np.asarray(idx.block_actuator.reshape(-1))
     palm_qpos = np.asarray(idx.block_qpos[:, 0])
     if warp is not None:
-        mc = warp.mj_model
-        # contact sensor of block (s, d) -> its sensordata entry ('found', one slot each)
-        sensor_adr = np.asarray([mc.sensor_adr[mc.sensor(f"touch_{s}_{d}").id]
-                                 for s in range(N_SLOTS) for d in range(MAX_DEPTH)])
+        from .mujoco_c import touch_sensors
+
+        sensor_adr, sensor_block = touch_sensors(warp.mj_model)
 
     def reset_where(unstable, d0, d):
         if warp is None:
@@ -138,7 +137,7 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
 
         def touching(d):
             if warp is not None:
-                return jnp.any((d.sensordata[sensor_adr] > 0) & flat_active)
+                return jnp.any((d.sensordata[sensor_adr] > 0) & flat_active[sensor_block])
             con = d._impl.contact
             g1, g2 = con.geom[:, 0], con.geom[:, 1]
             blk = jnp.where(g1 == idx.object_geom, geom_block[g2],
