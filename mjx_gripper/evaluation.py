@@ -102,16 +102,17 @@ class Evaluator:
 
             m, self.idx = build_model(cfg)
             self._mx = mjx.put_model(m)
-            warp = self._warp = None
+            self._warp = None
+            self._warp_data, self._warp_data_n = None, 0  # template for the last world count
             if self.backend == "warp":
                 try:
-                    warp = self._warp = warp_model(
+                    self._warp = warp_model(
                         cfg, mjx.make_data(self._mx)._impl.contact.dist.shape[0])
                 except ImportError as e:
                     raise RuntimeError("run.backend = 'warp' needs the warp-lang package "
                                        "(pip install 'warp-lang==1.18.0')") from e
             self._rollout = jax.jit(make_rollout(cfg, self._mx, self.idx,
-                                                 initial_qpos(m, cfg, self.idx), warp))
+                                                 initial_qpos(m, cfg, self.idx), self._warp))
         elif self.backend == "mujoco":
             from .mujoco_c import MujocoRollout
 
@@ -152,7 +153,7 @@ class Evaluator:
         from .rollout import warp_data
 
         n = np.shape(arrays[0])[0]
-        if getattr(self, "_warp_data_n", None) != n:
+        if self._warp_data_n != n:
             self._warp_data, self._warp_data_n = warp_data(self._warp, n), n
         return [jnp.asarray(a) for a in arrays] + [self._warp_data]
 
