@@ -16,26 +16,19 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from mjx_gripper.bench import bench_hands
 from mjx_gripper.config import Config, ObjectConfig
 from mjx_gripper.evaluation import Evaluator
 from mjx_gripper.fitness import CLASS_NAMES, HOLD, classify
 from mjx_gripper.mujoco_c import MujocoRollout
-from mjx_gripper.reference import load_reference_hands
+from mjx_gripper.reference import reference_worlds
 
 out = Path(sys.argv[1])
 backends = sys.argv[2].split(",")
 n_random = int(sys.argv[3]) if len(sys.argv) > 3 else 60
 cfg = Config(object=ObjectConfig(shape="sphere", size="large"))
 names = ["full", "short_fingers", "one_block", "empty"]
-hands = load_reference_hands()
-a, ln, h = bench_hands(cfg, n_random, seed=11)
-active = np.concatenate([np.stack([hands[n].active for n in names]), a])
-length = np.concatenate([np.stack([hands[n].length for n in names]), ln])
-height = np.concatenate([np.stack([hands[n].height for n in names]), h])
-w = len(active)
-worlds = (active, length, height, np.zeros(w, np.float32), np.zeros((w, 2), np.float32),
-          np.ones(w, np.float32))
+worlds = reference_worlds(cfg, names, n_random, seed=11)
+w = len(worlds[0])
 t0 = time.perf_counter()
 ref = MujocoRollout(cfg)(*worlds)
 res = {"device": jax.devices()[0].device_kind, "worlds": w,

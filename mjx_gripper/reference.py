@@ -58,3 +58,19 @@ def load_reference_hands(path: str | Path = REFERENCE_FILE) -> dict[str, Referen
             for e in h["expect"])
         hands[h["name"]] = ReferenceHand(h["name"], h["about"], active, length, height, expect)
     return hands
+
+
+def reference_worlds(cfg, names, n_random: int = 0, seed: int = 11) -> tuple[np.ndarray, ...]:
+    """Flat world arrays (Evaluator.worlds' arguments, gap left to the config) for the named
+    reference hands then `n_random` bench hands (`bench.bench_hands`), object at angle 0, no
+    offset, the compiled size."""
+    from .bench import bench_hands
+
+    hands = load_reference_hands()
+    a, ln, h = bench_hands(cfg, n_random, seed=seed)
+    active = np.concatenate([np.stack([hands[n].active for n in names]), a])
+    length = np.concatenate([np.stack([hands[n].length for n in names]), ln])
+    height = np.concatenate([np.stack([hands[n].height for n in names]), h])
+    w = len(active)
+    return (active, length, height, np.zeros(w, np.float32), np.zeros((w, 2), np.float32),
+            np.ones(w, np.float32))

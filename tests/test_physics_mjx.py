@@ -6,12 +6,11 @@ test in this module.
 import numpy as np
 import pytest
 
-from mjx_gripper.bench import bench_hands
 from mjx_gripper.config import Config, ObjectConfig
 from mjx_gripper.evaluation import Evaluator
 from mjx_gripper.fitness import CLASS_NAMES, FAIL, HOLD, classify
 from mjx_gripper.mujoco_c import MujocoRollout
-from mjx_gripper.reference import load_reference_hands
+from mjx_gripper.reference import reference_worlds
 
 CFG = Config(object=ObjectConfig(shape="sphere", size="large"))
 NAMES = ["full", "short_fingers", "one_block", "empty"]
@@ -20,14 +19,7 @@ EXPECT = [HOLD, FAIL, FAIL, FAIL]
 
 @pytest.fixture(scope="module")
 def worlds():
-    hands = load_reference_hands()
-    a, ln, h = bench_hands(CFG, 4, seed=11)
-    active = np.concatenate([np.stack([hands[n].active for n in NAMES]), a])
-    length = np.concatenate([np.stack([hands[n].length for n in NAMES]), ln])
-    height = np.concatenate([np.stack([hands[n].height for n in NAMES]), h])
-    w = len(active)
-    return active, length, height, np.zeros(w, np.float32), np.zeros((w, 2), np.float32), \
-        np.ones(w, np.float32)
+    return reference_worlds(CFG, NAMES, n_random=4, seed=11)
 
 
 @pytest.fixture(scope="module")

@@ -7,15 +7,17 @@ import pytest
 
 pytest.importorskip("warp", reason="warp-lang is part of the dev extras")
 
-from test_physics_mjx import CFG, EXPECT, NAMES, worlds  # noqa: E402, F401 - fixture
+from test_physics_mjx import CFG, EXPECT, NAMES  # noqa: E402
 
 from mjx_gripper.evaluation import Evaluator  # noqa: E402
 from mjx_gripper.fitness import CLASS_NAMES, classify  # noqa: E402
 from mjx_gripper.mujoco_c import MujocoRollout  # noqa: E402
+from mjx_gripper.reference import reference_worlds  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def outs(worlds):
+def outs():
+    worlds = reference_worlds(CFG, NAMES, n_random=4, seed=11)
     return Evaluator(CFG, backend="warp").worlds(*worlds), MujocoRollout(CFG)(*worlds)
 
 
