@@ -53,10 +53,13 @@ result = {
     "best_fitness": [float(s.best_fitness) for s, _ in res],
 }
 # bit-identity of seed 0 alone (2 generations) vs inside the batch
+(out / f"evolve-{shape}-{n_runs}-{int(t0)}.json").write_text(json.dumps(result, indent=1))
 if n_runs > 1:
     c_alone = cfg(0, "alone", 2)
     c_batch = [cfg(i, "batch2", 2) for i in range(n_runs)]
+    t1 = time.perf_counter()
     s_alone, p_alone = evolve.run(c_alone, progress=lambda _: None, evaluator=ev)
+    result["alone_2_generations_s"] = time.perf_counter() - t1
     r2 = evolve.run_many(c_batch, progress=lambda _: None, evaluator=ev)
 
     def strip(rows):

@@ -71,11 +71,44 @@ class WarpModel:
     constraints_per_world: int
 
 
+def _refcount_external_streams(warp) -> None:
+    """Work around a Warp 1.18 race seen on an H100: every FFI call wraps XLA's CUDA stream in a
+    new `warp.Stream`, which registers the raw stream natively, and each wrapper unregisters it
+    when collected, with no count. An old wrapper collected by the cyclic GC between a new
+    wrapper's registration and its graph capture leaves the stream unknown ("Warp error: unknown
+    stream", `evolve.run` after `run_many`). Here a stream stays registered while any wrapper of
+    it is alive."""
+    stream_cls = warp._src.context.Stream
+    if getattr(stream_cls, "_mjx_gripper_refcount", False):
+        return
+    live: dict[int, int] = {}
+    init, delete = stream_cls.__init__, stream_cls.__del__
+
+    def __init__(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        if kwargs.get("cuda_stream"):  # an external stream: registered, not owned
+            self._mjx_gripper_key = int(self.cuda_stream)
+            live[self._mjx_gripper_key] = live.get(self._mjx_gripper_key, 0) + 1
+
+    def __del__(self):
+        key = getattr(self, "_mjx_gripper_key", None)
+        if key is not None:
+            live[key] -= 1
+            if live[key] > 0:
+                return  # another wrapper of this stream is alive: keep it registered
+            del live[key]
+        delete(self)
+
+    stream_cls.__init__, stream_cls.__del__ = __init__, __del__
+    stream_cls._mjx_gripper_refcount = True
+
+
 def warp_model(cfg: Config, contacts_per_world: int) -> WarpModel:
     """The Warp-side model for `cfg` (imports warp; raises ImportError without it)."""
     import warp  # a clear ImportError here rather than deep inside MJX
 
     warp.config.quiet = True  # no per-kernel load messages
+    _refcount_external_streams(warp)
 
     from .mujoco_c import build_model_c
 
