@@ -3,7 +3,7 @@
 #
 #   make evolve                                  small CPU budget, medium sphere (about a minute)
 #   make evolve OBJECT=box SIZE=large SEED=3     any object/size/seed
-#   make evolve POPULATION=100 GENERATIONS=250 BACKEND=mjx   thesis scale, on a GPU
+#   make evolve POPULATION=100 GENERATIONS=250               thesis scale, on a GPU
 #   make evolve ARGS="--set ga.mutation_rate=0.2 --resume"   any other `mjx-gripper evolve` option
 #   make test                                    the test suite on the JAX CPU backend
 
@@ -57,7 +57,7 @@ test: $(VENV)/.installed
 #   make robustness RUN=runs/box-large/seed-3 TRIALS=20
 #   make sweep                                   small grid: medium sphere + capsule x 2 seeds
 #   make sweep SWEEP_OBJECTS="capsule cylinder box sphere" SWEEP_SIZES="small medium large" \
-#        SEEDS=10 SWEEP_ARGS=--thesis BACKEND=mjx            the thesis's 120 hands, on a GPU
+#        SEEDS=10 SWEEP_ARGS=--thesis                        the thesis's 120 hands, on a GPU
 #   make report SWEEP=runs/sweep                 judge a sweep's hands: figures + report.md
 #   make render RUN=runs/sphere-medium/seed-0    RUN/plots/hand.png (+ hand_filmstrip.png)
 RUN ?= runs/$(OBJECT)-$(SIZE)/seed-$(SEED)

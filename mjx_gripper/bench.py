@@ -78,7 +78,9 @@ def _peak_memory():
     return stats.get("peak_bytes_in_use")
 
 
-SECOND_RUN_BELOW_S = 30.0  # time a second run when the first took less than this
+SECOND_RUN_BELOW_S = 30.0  # time a second run when the first took less than this (always for
+# Warp, which compiles its CUDA kernels at their first launch: on an H100 a first 4000-world run
+# took 87.7 s, against 3 s for 16000 worlds once compiled)
 
 
 def bench_mjx(cfg: Config, num_worlds: int, backend: str = "mjx") -> dict:
@@ -98,7 +100,7 @@ def bench_mjx(cfg: Config, num_worlds: int, backend: str = "mjx") -> dict:
     out = jax.block_until_ready(compiled(*args))
     first_s = time.perf_counter() - t0
     run_s = first_s
-    if first_s < SECOND_RUN_BELOW_S:  # one-time costs (allocation, module load) matter here
+    if first_s < SECOND_RUN_BELOW_S or backend == "warp":  # one-time costs matter here
         t0 = time.perf_counter()
         out = jax.block_until_ready(compiled(*args))
         run_s = time.perf_counter() - t0
@@ -109,7 +111,7 @@ def bench_mjx(cfg: Config, num_worlds: int, backend: str = "mjx") -> dict:
         "env_steps_per_s": num_worlds * steps / run_s,
         "hand_evals_per_s": num_worlds / run_s,
         "unstable": int(np.asarray(out.unstable).sum()),
-        "peak_bytes": _peak_memory(),
+        "peak_bytes": _peak_memory(),  # the process's peak so far, not this size's alone
         "program_bytes": program_bytes,
     }
 
@@ -213,12 +215,14 @@ def _versions() -> dict:
 
 def _table(r: dict) -> str:
     lines = [f"{'backend':8s} {'worlds':>7s} {'steps':>6s} {'compile s':>10s} {'run s':>8s} "
-             f"{'env-steps/s':>12s} {'hand-evals/s':>13s} {'peak MiB':>9s} {'prog MiB':>9s}"]
+             f"{'1st run s':>10s} {'env-steps/s':>12s} {'hand-evals/s':>13s} {'peak MiB':>9s} "
+             f"{'prog MiB':>9s}"]
     for x in r["mjx"] + ([r["peer"]] if r["peer"] else []):
         peak = x.get("peak_bytes")
         lines.append(
             f"{x['backend']:8s} {x['worlds']:7d} {x['steps']:6d} "
             f"{x.get('compile_s', float('nan')):10.1f} {x['run_s']:8.2f} "
+            f"{x.get('first_run_s', float('nan')):10.2f} "
             f"{x['env_steps_per_s']:12.0f} {x['hand_evals_per_s']:13.1f} "
             f"{(peak / 2**20 if peak else float('nan')):9.0f} "
             f"{(x['program_bytes'] / 2**20 if x.get('program_bytes') else float('nan')):9.0f}")
@@ -227,6 +231,8 @@ def _table(r: dict) -> str:
                      f"{r['seconds_per_generation_100x4']:.1f}")
     if r["speedup_vs_peer"]:
         lines.append(f"best MJX / MuJoCo C peer: {r['speedup_vs_peer']:.2f}x")
+    lines.append("peak MiB: the process's device-memory peak so far (JAX's allocator); prog MiB: "
+                 "the executable's own need")
     if r.get("skipped"):
         lines.append(f"skipped (time budget): {r['skipped']}")
     return "\n".join(lines)

@@ -112,8 +112,10 @@ def add_evolve_arguments(p: argparse.ArgumentParser) -> None:
                    help="hands per generation, a multiple of the number of elites "
                         "(ga.population_size; thesis 100)")
     p.add_argument("--backend", choices=BACKENDS,
-                   help="simulator: mjx (JAX, for a GPU), mujoco (MuJoCo C on all CPU cores) "
-                        "or auto (mjx when JAX has a GPU, else mujoco) (run.backend)")
+                   help="simulator: warp (MJX with MuJoCo Warp, fastest on an NVIDIA GPU, not "
+                        "bit-reproducible), mjx (MJX's JAX backend), mujoco (MuJoCo C on all CPU "
+                        "cores) or auto (warp on an NVIDIA GPU with warp-lang, else mjx on a "
+                        "GPU, else mujoco) (run.backend)")
     p.add_argument("--steps", metavar="N",
                    help="physics steps per sample, 0.9 ms each (world.num_steps; thesis 4000)")
     p.add_argument("--config", metavar="PATH",
@@ -156,7 +158,7 @@ def thesis_scale_hint(cfg: Config) -> str | None:
         return None
     return (f"this is a small budget; the thesis scale, on a GPU: make evolve "
             f"OBJECT={cfg.object.shape} SIZE={cfg.object.size} "
-            f"POPULATION={THESIS_POPULATION} GENERATIONS={THESIS_GENERATIONS} BACKEND=mjx")
+            f"POPULATION={THESIS_POPULATION} GENERATIONS={THESIS_GENERATIONS}")
 
 
 @command("evolve", "evolve hands for one object and size (writes a run directory)",
@@ -186,6 +188,9 @@ def evolve_command(args: argparse.Namespace) -> int:
     evaluator = Evaluator(cfg)
     ga, num_samples = cfg.ga, training_samples(cfg).num_samples
     say(f"backend {evaluator.backend} on {evolve.device_name(evaluator.backend, cfg)}")
+    if evaluator.backend == "warp":
+        say("MuJoCo Warp orders contacts by GPU atomics: a rerun of this seed agrees in outcome, "
+            "not bit for bit (--backend mjx or mujoco for bit-identical reruns)")
     say(f"object {cfg.object.size} {cfg.object.shape}, seed {cfg.run.seed}: "
         f"{ga.population_size} hands x {num_samples} sample{'s' if num_samples > 1 else ''} x "
         f"{ga.num_generations} generations, {cfg.world.num_steps} steps per sample")

@@ -142,7 +142,7 @@ class RunConfig:
     """Where and how a run executes."""
 
     seed: int = 0
-    backend: str = "auto"  # auto: MJX on a GPU, MuJoCo C on a CPU; warp: MJX impl="warp"
+    backend: str = "auto"  # auto: Warp, else MJX, on a GPU; MuJoCo C on a CPU (evaluation.py)
     out_dir: str = "runs"
     checkpoint_every: int = 1  # generations
     num_threads: int = 0  # MuJoCo C backend threads, 0 = one per core

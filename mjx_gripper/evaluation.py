@@ -9,7 +9,9 @@ The backends (config `run.backend`):
   mjx-gripper[warp]`) and a CUDA GPU (Warp's CPU device works too, slowly).
 - `mujoco`: classic MuJoCo C through `mujoco.rollout` on all CPU cores (`mujoco_c.py`), the
   same scene, genome fields, script and fitness. Hundreds of times faster than MJX on a CPU.
-- `auto`: MJX where JAX has a GPU/TPU, MuJoCo C otherwise.
+- `auto`: MuJoCo Warp on an NVIDIA GPU when `warp-lang` is installed (on an H100 it ran 40x
+  the JAX backend's env-steps/s and 15x MuJoCo C on 16 cores, benchmarks/NOTES.md), MJX's JAX
+  backend on another GPU/TPU, MuJoCo C on a CPU.
 
 Genomes may carry any leading batch shape ([P], [seeds, P]); every hand sees every sample.
 """
@@ -78,11 +80,21 @@ def world_layout(genomes, samples: Samples, cfg: Config) -> tuple[np.ndarray, ..
             np.full(p * s, palm_gap(cfg), np.float32))
 
 
+def _nvidia_gpu() -> bool:
+    device = jax.devices()[0]
+    return device.platform in ("gpu", "cuda") and "nvidia" in device.device_kind.lower()
+
+
 def resolve_backend(name: str) -> str:
-    """'auto' -> 'mjx' with an accelerator, else 'mujoco'."""
+    """'auto' -> 'warp' on an NVIDIA GPU with warp-lang installed, 'mjx' on another
+    accelerator, else 'mujoco'. Other names are returned as they are."""
     if name != "auto":
         return name
-    return "mjx" if jax.default_backend() in ("gpu", "cuda", "rocm", "tpu") else "mujoco"
+    if jax.default_backend() not in ("gpu", "cuda", "rocm", "tpu"):
+        return "mujoco"
+    import importlib.util
+
+    return "warp" if _nvidia_gpu() and importlib.util.find_spec("warp") else "mjx"
 
 
 class Evaluator:

@@ -495,7 +495,7 @@ def run_robustness(run_dir: str | Path, trials: int = DEFAULT_TRIALS,
     Args:
       run_dir: a run directory (config.toml + best_genome.json).
       trials: trials per angle (1, 2, 5), random angles (3), and sizes (4, unless num_sizes).
-      backend: 'mjx', 'mujoco' or 'auto'; None = the run's run.backend.
+      backend: 'warp', 'mjx', 'mujoco' or 'auto'; None = the run's run.backend.
       seed: the noise seed (same seed, same trials, same tables).
       overrides: dotted config overrides applied to the run's config (e.g. world.num_steps).
       evaluators: Evaluators to reuse (e.g. across runs of one sweep); closed only if built here.

@@ -112,7 +112,7 @@ def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = D
       seeds: N (seeds 0..N-1) or the seeds themselves.
       overrides: dotted config overrides for every run; None = DEFAULT_BUDGET, {} = the config
         file as it is (configs/default.toml: the thesis's budget).
-      backend: 'mjx', 'mujoco' or 'auto'; None = the config's run.backend.
+      backend: 'warp', 'mjx', 'mujoco' or 'auto'; None = the config's run.backend.
       config: the base TOML config (default configs/default.toml).
       robustness_trials: if > 0, run the five robustness scenarios on every run's best hand
         with this many trials (scenarios.run_robustness), before the report.

@@ -41,7 +41,7 @@ INT_FIELDS = ("generation", "best_blocks", "num_unstable")
 # Settings a resumed run may change: they do not alter the evolution's numbers.
 RESUMABLE_KEYS = ("ga.num_generations", "run.checkpoint_every", "run.num_threads",
                   "run.out_dir", "run.backend")
-VERSIONED_PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy")
+VERSIONED_PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy", "warp-lang")
 RUN_FILES = ("config.toml", "meta.json", "metrics.csv", "best_genome.json", "population.npz",
              "best_hand.xml")
 RUN_DIRS = ("best", "plots", "checkpoint")
@@ -126,6 +126,8 @@ def make_meta(cfg: Config, backend: str, device: str, argv: list[str] | None = N
         "object": cfg.object.shape,
         "size": cfg.object.size,
         "backend": backend,
+        # MuJoCo Warp orders contacts by GPU atomics: a rerun agrees in outcome, not in bits
+        "bit_reproducible": backend != "warp",
         "device": device,
         "versions": {"python": sys.version.split()[0], **versions},
         "git_sha": git_sha(),
