@@ -75,6 +75,7 @@ class PhysicsConfig:
     solver: str = "Newton"
     iterations: int = 50
     ls_iterations: int = 50
+    tolerance: float = 1e-8  # MuJoCo's default; the solver stops when its improvement is below
     solref: tuple[float, float] = (0.005, 1.0)
     solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
     finger_finger_contacts: bool = False  # ours: 5 slots 72 deg apart; off for speed (NOTES-MJX)
@@ -325,7 +326,7 @@ def validate(cfg: Config) -> None:
     _choice("physics.cone", p.cone, CONES)
     _choice("physics.solver", p.solver, SOLVERS)
     _check(p.condim in (3, 4, 6), f"physics.condim = {p.condim}: expected one of 3, 4, 6")
-    for name in ("friction", "impratio"):
+    for name in ("friction", "impratio", "tolerance"):
         _positive(f"physics.{name}", getattr(p, name))
     _check(p.iterations >= 1, f"physics.iterations = {p.iterations}: must be >= 1")
     _check(p.ls_iterations >= 1, f"physics.ls_iterations = {p.ls_iterations}: must be >= 1")

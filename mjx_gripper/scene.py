@@ -202,6 +202,7 @@ def build_spec(cfg: Config, hand=None) -> mujoco.MjSpec:
                   else mujoco.mjtSolver.mjSOL_CG)
     opt.iterations = p.iterations
     opt.ls_iterations = p.ls_iterations
+    opt.tolerance = p.tolerance
     opt.impratio = p.impratio
     # Euler damping is implicit under implicitfast; no energy or warmstart tricks needed.
     spec.visual.global_.offwidth = 640

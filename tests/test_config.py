@@ -29,6 +29,7 @@ BAD_VALUES = [
     ("physics.cone", "round", ["physics.cone", "pyramidal, elliptic"]),
     ("physics.solver", "PGS", ["physics.solver", "Newton, CG"]),
     ("physics.condim", "5", ["physics.condim", "3, 4, 6"]),
+    ("physics.tolerance", "0", ["physics.tolerance", "> 0"]),
     ("ga.population_size", "abc", ["ga.population_size", "'abc'", "integer"]),
     ("ga.population_size", "2.5", ["ga.population_size", "integer"]),
     ("ga.population_size", "15", ["ga.population_size", "multiple"]),
@@ -110,7 +111,8 @@ def test_overrides_apply_on_top_of_a_file(tmp_path):
     {},
     {"object.shape": "cylinder", "object.size": "small", "object.angles": [10.0, 20.5]},
     {"ga.keep_elite": False, "ga.crossover": True, "physics.armature": 3e-7,
-     "physics.solimp": [0.9, 0.95, 0.002, 0.4, 3.0], "run.out_dir": 'we"ird\\dir',
+     "physics.tolerance": 1e-6, "physics.solimp": [0.9, 0.95, 0.002, 0.4, 3.0],
+     "run.out_dir": 'we"ird\\dir',
      "world.palm_joint_range": [-30.0, 60.0], "controller.lift_speed": 0.1234567890123},
 ])
 def test_toml_round_trip(tmp_path, changes):
