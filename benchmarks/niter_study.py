@@ -1,0 +1,62 @@
+"""How many Newton iterations a step needs, per world and per batch (MuJoCo C, CPU).
+
+Usage: python benchmarks/niter_study.py OUTDIR [WORLDS] [SHAPE] [SIZE]
+
+A batched GPU solver (MuJoCo Warp, MJX) iterates until the batch's slowest world converges, so a
+batch step costs about max-over-worlds iterations while MuJoCo C pays each world's own. This
+replays `bench_worlds` hands (the bench's random hands) through the script with MuJoCo C, steps
+every control period's substeps in Python to read `solver_niter`, and reports the per-step mean
+and max over the batch, and how often the max hits the cap. MuJoCo C's counts stand in for
+Warp's (float64, the same Newton solver); they are not Warp's own.
+"""
+import json
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from mjx_gripper.bench import bench_worlds
+from mjx_gripper.config import load_config
+from mjx_gripper.mujoco_c import MujocoRollout
+
+out = Path(sys.argv[1])
+n = int(sys.argv[2]) if len(sys.argv) > 2 else 100
+shape = sys.argv[3] if len(sys.argv) > 3 else "capsule"
+size = sys.argv[4] if len(sys.argv) > 4 else "large"
+cfg = load_config(overrides={"object.shape": shape, "object.size": size})
+roll = MujocoRollout(cfg)
+active, length, height, angle, offset, scale, gap = bench_worlds(cfg, n)
+models = [roll.hand_model(active[i], length[i], height[i], scale[i]) for i in range(n)]
+record = []
+t0 = time.perf_counter()
+outcome = roll.simulate(models, roll.idx, active, angle, offset, scale, gap, record=record)
+spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+sub, cap = cfg.controller.control_substeps, cfg.physics.iterations
+d = mujoco.MjData(models[0])
+niter = np.zeros((len(record) * sub, n), np.int32)
+for k, (state, ctrl) in enumerate(record):
+    for i, m in enumerate(models):
+        mujoco.mj_setState(m, d, state[i], spec)
+        d.qacc_warmstart[:] = 0.0  # the rollout starts each control period cold, as here
+        d.ctrl[:] = ctrl[i]
+        for j in range(sub):
+            mujoco.mj_step(m, d)
+            niter[k * sub + j, i] = d.solver_niter[0]
+mean, peak = niter.mean(1), niter.max(1)
+result = {
+    "shape": shape, "size": size, "worlds": n, "steps": int(niter.shape[0]), "cap": cap,
+    "mean_niter": float(niter.mean()),
+    "mean_of_batch_max": float(peak.mean()),
+    "batch_max_over_mean": float(peak.mean() / max(niter.mean(), 1e-9)),
+    "steps_where_batch_hits_cap": float((peak >= cap).mean()),
+    "world_steps_at_cap": float((niter >= cap).mean()),
+    "held": int((outcome.final_height > 0.05).sum()),
+    "seconds": time.perf_counter() - t0,
+}
+for cut in (10, 20):
+    result[f"world_steps_over_{cut}"] = float((niter > cut).mean())
+print(json.dumps(result, indent=1))
+out.mkdir(parents=True, exist_ok=True)
+(out / f"niter-{shape}-{size}-{n}.json").write_text(json.dumps(result, indent=1))
