@@ -81,9 +81,10 @@ report: $(VENV)/.installed
 render: $(VENV)/.installed
 	$(VENV)/bin/mjx-gripper render --run $(RUN) $(ARGS)
 
-# make bench: MJX rollout speed per batch size (worlds) on JAX's default device and the MuJoCo C
-# peer on every core; JSON in benchmarks/results/. On a GPU: make bench BENCH_ARGS="--batches
-# 400,4000,16000"; on a CPU keep it tiny, e.g. BENCH_ARGS="--batches 8 --steps 50 --peer 8".
+# make bench: MJX rollout speed per batch size (worlds) on JAX's default device (on an NVIDIA GPU
+# with warp-lang: MuJoCo Warp, then MJX's JAX backend) and the MuJoCo C peer on every core; JSON
+# in benchmarks/results/. On a GPU: make bench BENCH_ARGS="--batches 400,4000,16000,64000"; on a
+# CPU keep it tiny, e.g. BENCH_ARGS="--batches 8 --steps 50 --peer 8".
 BENCH_ARGS ?=
 
 bench: $(VENV)/.installed

@@ -139,7 +139,8 @@ def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None
     """Runs the benchmark, writes the JSON (again after every batch size, so a run cut short
     keeps what it measured), prints and returns the results. The peer runs first (it is fast);
     with `time_budget_s`, batch sizes that would start after the budget is spent are skipped
-    and listed under "skipped"."""
+    and listed under "skipped". `backend`: "mjx", "warp", a comma list of them ("warp,mjx"),
+    or "auto" (`bench_backends`)."""
     from .jax_setup import enable_compilation_cache
 
     start = time.monotonic()
@@ -152,7 +153,8 @@ def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None
     out_dir = Path(out_dir) if out_dir else RESULTS_DIR
     out_dir.mkdir(parents=True, exist_ok=True)
     kind = info["device_kind"].replace(" ", "_").replace("/", "_")
-    tag = "" if backend == "mjx" else f"-{backend}"
+    backends = bench_backends(backend)
+    tag = "" if backends == ["mjx"] else "-" + "-".join(backends)
     path = out_dir / f"{kind}{tag}-{dt.date.today().isoformat()}.json"
     peer = None
     if peer_worlds:
@@ -160,9 +162,9 @@ def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None
         log(f"  mujoco W={peer_worlds:6d}  ({peer['threads']} threads)  "
             f"run {peer['run_s']:7.2f} s  {peer['env_steps_per_s']:10.0f} env-steps/s")
     rows, skipped = [], []
-    for w in batch_sizes:
+    for backend, w in [(b, w) for b in backends for w in batch_sizes]:
         if time_budget_s is not None and time.monotonic() - start > time_budget_s:
-            skipped.append(w)
+            skipped.append(w if backends == ["mjx"] else f"{backend}:{w}")
             log(f"  {backend:6s} W={w:6d}  skipped: time budget of {time_budget_s:.0f} s spent")
             continue
         r = bench_mjx(cfg, w, backend)
@@ -178,9 +180,25 @@ def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None
     return result
 
 
+def bench_backends(name: str) -> list[str]:
+    """The MJX implementations a bench times: "auto" -> Warp and MJX's JAX backend on an NVIDIA
+    GPU with warp-lang (the one `run.backend = auto` picks, and the other), else the JAX backend
+    alone; otherwise the comma list given."""
+    if name == "auto":
+        from .evaluation import resolve_backend
+
+        return ["warp", "mjx"] if resolve_backend("auto") == "warp" else ["mjx"]
+    names = [b.strip() for b in name.split(",") if b.strip()]
+    bad = [b for b in names if b not in ("mjx", "warp")]
+    if bad or not names:
+        raise ValueError(f"--backend {name!r}: expected auto, mjx, warp or a comma list of them")
+    return names
+
+
 def _summary(cfg: Config, info: dict, rows: list, peer: dict | None, skipped: list) -> dict:
     full = 4000
-    gen = [r for r in rows if r["worlds"] == 400]
+    per_gen = {r["backend"]: r["run_s"] * full / cfg.world.num_steps
+               for r in reversed(rows) if r["worlds"] == 400}
     best = max(rows, key=lambda r: r["env_steps_per_s"]) if rows else None
     return {
         "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
@@ -191,8 +209,9 @@ def _summary(cfg: Config, info: dict, rows: list, peer: dict | None, skipped: li
         "mjx": sorted(rows, key=lambda r: r["worlds"]),
         "skipped": list(skipped),
         "peer": peer,
-        "seconds_per_generation_100x4": (gen[0]["run_s"] * full / cfg.world.num_steps
-                                         if gen else None),
+        "seconds_per_generation_100x4": min(per_gen.values()) if per_gen else None,
+        "seconds_per_generation_100x4_by_backend": per_gen,
+        "best_backend": best["backend"] if best else None,
         "best_env_steps_per_s": best["env_steps_per_s"] if best else None,
         "speedup_vs_peer": (best["env_steps_per_s"] / peer["env_steps_per_s"]
                             if peer and best else None),
@@ -226,11 +245,11 @@ def _table(r: dict) -> str:
             f"{x['env_steps_per_s']:12.0f} {x['hand_evals_per_s']:13.1f} "
             f"{(peak / 2**20 if peak else float('nan')):9.0f} "
             f"{(x['program_bytes'] / 2**20 if x.get('program_bytes') else float('nan')):9.0f}")
-    if r["seconds_per_generation_100x4"]:
-        lines.append(f"seconds per generation (100 x 4, 4000 steps): "
-                     f"{r['seconds_per_generation_100x4']:.1f}")
+    for backend, s in r["seconds_per_generation_100x4_by_backend"].items():
+        lines.append(f"seconds per generation (100 x 4, 4000 steps), {backend}: {s:.1f}")
     if r["speedup_vs_peer"]:
-        lines.append(f"best MJX / MuJoCo C peer: {r['speedup_vs_peer']:.2f}x")
+        lines.append(f"best MJX ({r['best_backend']}) / MuJoCo C peer: "
+                     f"{r['speedup_vs_peer']:.2f}x")
     lines.append("peak MiB: the process's device-memory peak so far (JAX's allocator); prog MiB: "
                  "the executable's own need")
     if r.get("skipped"):
@@ -256,9 +275,10 @@ def add_arguments(p) -> None:
                         "contact phase is measured; per-step rates scale to 4000)")
     p.add_argument("--peer", type=int, default=400, metavar="W",
                    help="worlds for the MuJoCo C peer on all cores (0: skip; default 400)")
-    p.add_argument("--backend", choices=("mjx", "warp"), default="mjx",
-                   help="MJX implementation timed against the peer: mjx (MJX's JAX backend, "
-                        "default) or warp (MuJoCo Warp through MJX; needs warp-lang)")
+    p.add_argument("--backend", default="auto", metavar="B[,B]",
+                   help="MJX implementations timed against the peer: mjx (MJX's JAX backend), "
+                        "warp (MuJoCo Warp through MJX; needs warp-lang), a comma list, or auto "
+                        "(default: warp and mjx on an NVIDIA GPU with warp-lang, else mjx)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="config override, repeatable (e.g. physics.iterations=10)")
     p.add_argument("--out", metavar="DIR", help=f"results folder (default {RESULTS_DIR})")

@@ -425,10 +425,13 @@ def bench_command(args: argparse.Namespace) -> int:
     except (ConfigError, UsageError) as e:
         return fail(prog, str(e))
     with quiet_imports():
-        from mjx_gripper.bench import run_bench
-
+        from mjx_gripper.bench import bench_backends, run_bench
+    try:
+        backends = bench_backends(args.backend)
+    except ValueError as e:
+        return fail(prog, str(e))
     run_bench(cfg, batch_sizes=tuple(batches), num_steps=args.steps, peer_worlds=args.peer,
-              out_dir=args.out, time_budget_s=args.budget, backend=args.backend)
+              out_dir=args.out, time_budget_s=args.budget, backend=",".join(backends))
     return 0
 
 

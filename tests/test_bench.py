@@ -29,3 +29,5 @@ def test_bench_rejects_bad_arguments(capsys):
     assert "--batches" in capsys.readouterr().err
     assert main(["bench", "--set", "physics.cone=round"]) == 2
     assert "physics.cone" in capsys.readouterr().err
+    assert main(["bench", "--backend", "mjx,cuda"]) == 2
+    assert "auto, mjx, warp" in capsys.readouterr().err
