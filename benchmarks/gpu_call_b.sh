@@ -8,7 +8,7 @@ test -d /tmp/site/mujoco -a -f /tmp/wp/part1 || { echo "COLD: machine was not ke
 cat /tmp/wp/part1 .wp2/part2 | xz -dc | tar x -C /tmp/site || exit 4
 python3 -c "import warp; warp.init(); print('warp', warp.__version__)" 2>&1 | tail -3
 timeout $(left $(( ${LIMIT:-300} * 2 / 3 ))) python3 -m mjx_gripper bench --backend warp --object capsule --size large \
-    --batches 400,4000,16000,64000 --steps 600 --peer 0 --budget 120 --out $OUT 2>&1 \
+    --batches 400,4000,16000,64000 --steps 600 --peer 400 --budget 120 --out $OUT 2>&1 \
     | grep -v "^Warp\|^   \|Module" | tee $OUT/bench-warp.log
 [ $(left ${LIMIT:-300}) -gt 60 ] && timeout $(left ${LIMIT:-300}) python3 benchmarks/backend_check.py $OUT warp 60 2>&1 \
     | grep -v "^Warp\|^   \|Module" | tee $OUT/check.log
