@@ -133,6 +133,20 @@ def device_name(backend: str, cfg: Config) -> str:
     return f"{device.platform}:{device.id} ({device.device_kind}{impl})"
 
 
+def bit_reproducible(backend: str) -> bool | None:
+    """Whether a rerun of a seed gives the same bits here: MuJoCo C and MJX on a CPU do (tested);
+    MuJoCo Warp on a GPU does not (it orders contacts by GPU atomics; seen on an H100); None
+    where it is not measured (MJX on a GPU, Warp on a CPU)."""
+    if backend == "mujoco":
+        return True
+    cpu = jax.devices()[0].platform == "cpu"
+    if backend == "mjx" and cpu:
+        return True
+    if backend == "warp" and not cpu:
+        return False
+    return None
+
+
 def _duration(seconds: float) -> str:
     seconds = max(0, round(seconds))
     if seconds < 60:
@@ -239,7 +253,8 @@ class RunSession:
             self.rows = rd.read_metrics()
             progress(f"resuming {rd.path} after generation {self.state.generation}")
         else:
-            rd.start(cfg, make_meta(cfg, backend, device_name(backend, cfg)))
+            rd.start(cfg, make_meta(cfg, backend, device_name(backend, cfg),
+                                    bit_reproducible=bit_reproducible(backend)))
             self.state, self.rows = None, []
 
     @property

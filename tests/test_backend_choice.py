@@ -34,3 +34,15 @@ def test_named_backend_is_kept(monkeypatch):
     _machine(monkeypatch, "cpu", "cpu", False)
     assert [evaluation.resolve_backend(b) for b in ("mjx", "warp", "mujoco")] == \
         ["mjx", "warp", "mujoco"]
+
+
+@pytest.mark.parametrize("backend, platform, expected", [
+    ("mujoco", "cpu", True), ("mjx", "cpu", True),  # tested bit-identical (test_evolve*)
+    ("warp", "gpu", False),                         # seen on an H100 (benchmarks/NOTES.md)
+    ("mjx", "gpu", None), ("warp", "cpu", None),    # not measured
+])
+def test_bit_reproducible_says_what_was_measured(monkeypatch, backend, platform, expected):
+    from mjx_gripper import evolve
+
+    _machine(monkeypatch, platform, "NVIDIA H100 80GB HBM3", True)
+    assert evolve.bit_reproducible(backend) is expected

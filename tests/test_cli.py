@@ -91,6 +91,7 @@ def test_run_files_hold_what_they_should(cli_run, tmp_path):
     meta = json.loads(snapshot[Path("meta.json")])
     assert meta["seed"] == 2 and meta["backend"] == "mujoco" and meta["device"].startswith("cpu")
     assert set(meta["versions"]) >= {"jax", "mujoco", "mujoco-mjx", "numpy"}
+    assert meta["bit_reproducible"] is True  # MuJoCo C: the same bits on a rerun
     assert meta["command"] and meta["start_time"]
     header, *lines = snapshot[Path("metrics.csv")].decode().splitlines()
     assert header.split(",") == list(METRIC_FIELDS) and len(lines) == 3

@@ -113,8 +113,10 @@ def _common_dir(git: Path) -> Path:
     return (git / common.read_text().strip()).resolve() if common.is_file() else git
 
 
-def make_meta(cfg: Config, backend: str, device: str, argv: list[str] | None = None) -> dict:
-    """meta.json's contents for a run starting now."""
+def make_meta(cfg: Config, backend: str, device: str, argv: list[str] | None = None,
+              bit_reproducible: bool | None = None) -> dict:
+    """meta.json's contents for a run starting now. `bit_reproducible`: whether a rerun of the
+    seed on this backend and device gives the same bits (None: not measured)."""
     versions = {}
     for name in VERSIONED_PACKAGES:
         try:
@@ -126,8 +128,7 @@ def make_meta(cfg: Config, backend: str, device: str, argv: list[str] | None = N
         "object": cfg.object.shape,
         "size": cfg.object.size,
         "backend": backend,
-        # MuJoCo Warp orders contacts by GPU atomics: a rerun agrees in outcome, not in bits
-        "bit_reproducible": backend != "warp",
+        "bit_reproducible": bit_reproducible,
         "device": device,
         "versions": {"python": sys.version.split()[0], **versions},
         "git_sha": git_sha(),
