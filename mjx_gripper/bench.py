@@ -197,8 +197,10 @@ def bench_backends(name: str) -> list[str]:
 
 def _summary(cfg: Config, info: dict, rows: list, peer: dict | None, skipped: list) -> dict:
     full = 4000
-    per_gen = {r["backend"]: r["run_s"] * full / cfg.world.num_steps
-               for r in reversed(rows) if r["worlds"] == 400}
+    per_gen = {}  # each backend's first 400-world row (one population)
+    for r in rows:
+        if r["worlds"] == 400:
+            per_gen.setdefault(r["backend"], r["run_s"] * full / cfg.world.num_steps)
     best = max(rows, key=lambda r: r["env_steps_per_s"]) if rows else None
     return {
         "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
