@@ -208,6 +208,7 @@ def _summary(cfg: Config, info: dict, rows: list, peer: dict | None, skipped: li
         "object": {"shape": cfg.object.shape, "size": cfg.object.size},
         "physics": dataclasses.asdict(cfg.physics),
         "timestep": cfg.world.timestep,
+        "warp_fused": cfg.run.warp_fused,
         "mjx": sorted(rows, key=lambda r: r["worlds"]),
         "skipped": list(skipped),
         "peer": peer,

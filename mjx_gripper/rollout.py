@@ -62,13 +62,15 @@ def initial_qpos(m, cfg: Config, idx: SceneIndex) -> np.ndarray:
 @dataclass(frozen=True)
 class WarpModel:
     """What the MuJoCo Warp rollout needs beside the JAX-backend model: the superset with one
-    contact sensor per block (`mujoco_c.build_model_c`) as an MjModel and as an MJX Warp model,
-    and the contact and constraint capacity per world."""
+    contact sensor per block (as `mujoco_c.build_model_c`) and the inert scratch actuators of
+    `warp_period` appended, as an MjModel and as an MJX Warp model; the contact and constraint
+    capacity per world; the scratch activations' address."""
 
     mj_model: object  # mujoco.MjModel
     model: mjx.Model  # mjx.put_model(mj_model, impl="warp")
     contacts_per_world: int
     constraints_per_world: int
+    scratch: int  # warp_period.scratch_adr(mj_model)
 
 
 def _refcount_external_streams(warp) -> None:
@@ -110,12 +112,17 @@ def warp_model(cfg: Config, contacts_per_world: int) -> WarpModel:
     warp.config.quiet = True  # no per-kernel load messages
     _refcount_external_streams(warp)
 
-    from .mujoco_c import build_model_c
+    from .mujoco_c import _add_touch_sensors
+    from .scene import build_spec
+    from .warp_period import add_scratch_actuators, scratch_adr
 
-    mc, _ = build_model_c(cfg)
+    spec = build_spec(cfg)
+    _add_touch_sensors(spec, np.ones((N_SLOTS, MAX_DEPTH), bool))
+    add_scratch_actuators(spec, "slide")
+    mc = spec.compile()
     # condim-4 elliptic contacts take 4 rows each; joint limits and the slide add a few
     return WarpModel(mc, mjx.put_model(mc, impl="warp"), contacts_per_world,
-                     4 * contacts_per_world + 2 * mc.njnt + 8)
+                     4 * contacts_per_world + 2 * mc.njnt + 8, scratch_adr(mc))
 
 
 def warp_data(warp: WarpModel, num_worlds: int) -> mjx.Data:
@@ -124,6 +131,15 @@ def warp_data(warp: WarpModel, num_worlds: int) -> mjx.Data:
     return mjx.make_data(warp.mj_model, impl="warp",
                          naconmax=num_worlds * warp.contacts_per_world,
                          njmax=warp.constraints_per_world)
+
+
+def _fit_rows(a, n: int, like):
+    """Batched JAX-model field a [n, rows, ...] in the shape of the Warp model's field `like`
+    ([rows', ...]): the Warp model's extra rows (its scratch actuators' gear) are zero."""
+    if a.size // n != like.size:
+        extra = like.shape[0] - a.shape[1]
+        a = jnp.concatenate([a, jnp.zeros((n, extra) + a.shape[2:], a.dtype)], axis=1)
+    return a.reshape((n,) + like.shape)
 
 
 def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarray,
@@ -147,10 +163,16 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
     geom_block = jnp.asarray(geom_block)
     block_act = np.asarray(idx.block_actuator.reshape(-1))
     palm_qpos = np.asarray(idx.block_qpos[:, 0])
+    fused = warp is not None and cfg.run.warp_fused
     if warp is not None:
         from .mujoco_c import touch_sensors
+        from .warp_period import SCRATCH, period_step
 
         sensor_adr, sensor_block = touch_sensors(warp.mj_model)
+        sa = warp.scratch
+        step_period = period_step(n_sub, object_qpos=oq, scratch=sa, shape=idx.shape,
+                                  palm_radius=w.palm_radius, bonus=f.ground_free_bonus,
+                                  ground_tolerance=f.ground_tolerance)
 
     def reset_where(unstable, d0, d):
         if warp is None:
@@ -221,7 +243,17 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
                 prev_h=jnp.where(appear, pose[2], carry.prev_h),
                 max_h=jnp.where(appear, pose[2], carry.max_h),
             )
-            carry, _ = jax.lax.scan(substep, carry, None, length=n_sub)
+            if not fused:
+                carry, _ = jax.lax.scan(substep, carry, None, length=n_sub)
+                return carry, None
+            # MuJoCo Warp, the period's n_sub steps in one call (warp_period.py): the fitness
+            # state goes in and out through the scratch activations
+            live = (carry.script.phase == ctl.CLOSE).astype(jnp.float32)
+            state = jnp.stack([carry.fitness, carry.prev_h, carry.max_h, carry.init_h, live,
+                               *half])
+            d = step_period(model, d.replace(act=d.act.at[sa:sa + len(SCRATCH)].set(state)))
+            carry = carry._replace(data=d, fitness=d.act[sa], prev_h=d.act[sa + 1],
+                                   max_h=d.act[sa + 2])
             return carry, None
 
         zero = jnp.zeros((), jnp.float32)
@@ -254,7 +286,7 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
         if warp is not None:
             n = active.shape[0]
             mw = warp.model
-            models = mw.replace(**{f: getattr(models, f).reshape((n,) + getattr(mw, f).shape)
+            models = mw.replace(**{f: _fit_rows(getattr(models, f), n, getattr(mw, f))
                                    for f in GENOME_FIELDS + DERIVED_FIELDS})
             axes = batch_in_axes(mw)
         return jax.vmap(one_world, in_axes=(axes, None, 0, 0, 0, 0, 0))(

@@ -37,3 +37,15 @@ def test_warp_and_mujoco_c_agree(outs):
     touched = c.touched
     assert np.abs(warp.touch_time[touched] - c.touch_time[touched]).max() < 0.05
     np.testing.assert_allclose(warp.final_height, c.final_height, atol=0.02)
+
+
+def test_fused_period_is_the_per_step_path(outs):
+    """run.warp_fused (a control period's steps in one custom call, the fitness summed by a
+    Warp kernel in the scratch activations) gives bit for bit what one call per step gives."""
+    fused, _ = outs
+    cfg = CFG.with_overrides({"run.warp_fused": False})
+    worlds = reference_worlds(cfg, NAMES, n_random=4, seed=11)
+    per_step = Evaluator(cfg, backend="warp").worlds(*worlds)
+    for field in fused._fields:
+        np.testing.assert_array_equal(getattr(fused, field), getattr(per_step, field),
+                                      err_msg=field)
