@@ -1,8 +1,8 @@
 #!/bin/bash
 # Second GPU call (machine still warm from call A): assemble and install warp-lang from the two
 # carried parts, then the MuJoCo Warp step profile (benchmarks/warp_profile.py at WORLDS, if
-# PROFILE=1), the Warp bench (batch sizes BATCHES, no new one after BUDGET s) and the
-# reference-hand check on the GPU (if CHECK is not 0). With PERSTEP=1 the bench runs again at
+# PROFILE=1), the Warp bench with run.warp_fused=true (batch sizes BATCHES, no new one after
+# BUDGET s) and the reference-hand check on the GPU (if CHECK is not 0). With PERSTEP=1 the bench runs again at
 # PERSTEP_BATCHES (default 400,16000) with run.warp_fused=false (one custom call per physics
 # step) into $OUT/per-step. LIMIT (s, default 300) bounds the call;
 # the bench gets at most 2/3 of what is left after the profile, and the check runs only if over
@@ -17,7 +17,7 @@ python3 -c "import warp; warp.init(); print('warp', warp.__version__)" 2>&1 | ta
     | grep -v "^Warp\|^   [A-Z\"]\|Module\|^     /\|^     \"c" | tee $OUT/warp-profile.log
 timeout $(( $(left ${LIMIT:-300}) * 2 / 3 )) python3 -m mjx_gripper bench --backend warp \
     --object capsule --size large --batches ${BATCHES:-400,4000,16000,64000} --steps 600 \
-    --peer 400 --budget ${BUDGET:-120} --out $OUT 2>&1 \
+    --peer 400 --budget ${BUDGET:-120} --set run.warp_fused=true --out $OUT 2>&1 \
     | grep -v "^Warp\|^   \|Module" | tee $OUT/bench-warp.log
 [ "$PERSTEP" = 1 ] && timeout $(( $(left ${LIMIT:-300}) - 10 )) python3 -m mjx_gripper bench \
     --backend warp --object capsule --size large --batches ${PERSTEP_BATCHES:-400,16000} \

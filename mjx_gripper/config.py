@@ -147,7 +147,7 @@ class RunConfig:
     out_dir: str = "runs"
     checkpoint_every: int = 1  # generations
     num_threads: int = 0  # MuJoCo C backend threads, 0 = one per core
-    warp_fused: bool = True  # MuJoCo Warp: a control period's steps in one call (warp_period.py)
+    warp_fused: bool = False  # MuJoCo Warp: a control period's steps in one call (warp_period.py)
 
 
 @dataclasses.dataclass(frozen=True)

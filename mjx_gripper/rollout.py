@@ -64,7 +64,12 @@ class WarpModel:
     """What the MuJoCo Warp rollout needs beside the JAX-backend model: the superset with one
     contact sensor per block (as `mujoco_c.build_model_c`) and the inert scratch actuators of
     `warp_period` appended, as an MjModel and as an MJX Warp model; the contact and constraint
-    capacity per world; the scratch activations' address."""
+    capacity per world; the scratch activations' address.
+
+    The scratch actuators are there with and without `run.warp_fused`, so that the two paths
+    simulate the same model: they exert nothing, but in float32 Warp a model with them rounds
+    differently from one without (final heights ~2e-7 m apart on the reference hands), which a
+    chaotic grasp and the thesis fitness then amplify."""
 
     mj_model: object  # mujoco.MjModel
     model: mjx.Model  # mjx.put_model(mj_model, impl="warp")
@@ -169,6 +174,7 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
         from .warp_period import SCRATCH, period_step
 
         sensor_adr, sensor_block = touch_sensors(warp.mj_model)
+    if fused:
         sa = warp.scratch
         step_period = period_step(n_sub, object_qpos=oq, scratch=sa, shape=idx.shape,
                                   palm_radius=w.palm_radius, bonus=f.ground_free_bonus,

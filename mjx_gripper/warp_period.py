@@ -11,7 +11,9 @@ adds that step's fitness term (fitness.step_fitness, the same float32 arithmetic
 The per-world fitness state travels in `Data.act`: the Warp model gets SCRATCH actuators,
 integrators driven by a control that is never set (so their activation never changes) with zero
 gain, zero bias and zero gear (so they exert nothing). Their activations are read and written
-only by the kernel here. The physics is the per-step path's, bit for bit (tests/test_warp.py).
+only by the kernel here. The Warp model has them with and without fusing, so the physics is
+the per-step path's, bit for bit (tests/test_warp.py); in float32 they change Warp's rounding
+against a model without them, not what happens (rollout.WarpModel).
 """
 
 from __future__ import annotations

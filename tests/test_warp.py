@@ -42,10 +42,11 @@ def test_warp_and_mujoco_c_agree(outs):
 def test_fused_period_is_the_per_step_path(outs):
     """run.warp_fused (a control period's steps in one custom call, the fitness summed by a
     Warp kernel in the scratch activations) gives bit for bit what one call per step gives."""
-    fused, _ = outs
-    cfg = CFG.with_overrides({"run.warp_fused": False})
+    per_step, _ = outs
+    assert not CFG.run.warp_fused
+    cfg = CFG.with_overrides({"run.warp_fused": True})
     worlds = reference_worlds(cfg, NAMES, n_random=4, seed=11)
-    per_step = Evaluator(cfg, backend="warp").worlds(*worlds)
+    fused = Evaluator(cfg, backend="warp").worlds(*worlds)
     for field in fused._fields:
         np.testing.assert_array_equal(getattr(fused, field), getattr(per_step, field),
                                       err_msg=field)
