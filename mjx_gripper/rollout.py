@@ -7,9 +7,10 @@ vmap over batched model fields, so the whole population compiles once per W.
 
 Inside a world: an outer `lax.scan` over control periods takes the script's decision
 (`controller.py`), then an inner `lax.scan` runs `control_substeps` physics steps and accumulates
-the thesis fitness every step (`fitness.py`). No Python control flow depends on traced values.
-A world whose state goes non-finite or runs away is flagged `unstable`, reset to its start so the
-solver stays cheap, and scored `fitness.unstable_fitness`.
+the thesis fitness every step (`fitness.py`); under Warp with `run.warp_fused` that inner loop is
+one custom call and the fitness a Warp kernel (`warp_period.py`). No Python control flow
+depends on traced values. A world whose state goes non-finite or runs away is flagged
+`unstable`, reset to its start so the solver stays cheap, and scored `fitness.unstable_fitness`.
 
 Two MJX implementations run the same rollout (`impl`): MJX's JAX backend (default; every contact
 slot of the explicit pairs is computed every step) and MuJoCo Warp (`impl="warp"`, needs the

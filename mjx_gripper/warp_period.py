@@ -18,6 +18,7 @@ against a model without them, not what happens (rollout.WarpModel).
 
 from __future__ import annotations
 
+import functools
 import types
 
 import mujoco
@@ -54,7 +55,9 @@ def scratch_adr(m: mujoco.MjModel) -> int:
     return adr
 
 
+@functools.lru_cache(maxsize=1)
 def _kernel():
+    """The fitness kernel, defined once (warp is imported only when it is used)."""
     import warp as wp
 
     @wp.kernel
