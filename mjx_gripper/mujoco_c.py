@@ -57,13 +57,18 @@ def touch_sensors(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(adr, int), np.asarray(block, int)
 
 
-@functools.lru_cache(maxsize=16)
-def build_model_c(cfg: Config) -> tuple[mujoco.MjModel, SceneIndex]:
-    """The superset MjModel with one contact sensor per block (object vs block, 'found')."""
-    _, idx = build_superset(cfg)
+def build_spec_c(cfg: Config) -> mujoco.MjSpec:
+    """The superset's spec with one contact sensor per block (object vs block, 'found')."""
     spec = build_spec(cfg)
     _add_touch_sensors(spec, np.ones((N_SLOTS, MAX_DEPTH), bool))
-    return spec.compile(), idx
+    return spec
+
+
+@functools.lru_cache(maxsize=16)
+def build_model_c(cfg: Config) -> tuple[mujoco.MjModel, SceneIndex]:
+    """The superset MjModel with one contact sensor per block (`build_spec_c`)."""
+    _, idx = build_superset(cfg)
+    return build_spec_c(cfg).compile(), idx
 
 
 def build_hand_model_c(cfg: Config, active, length, height) -> tuple[mujoco.MjModel, SceneIndex]:

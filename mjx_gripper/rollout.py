@@ -118,12 +118,10 @@ def warp_model(cfg: Config, contacts_per_world: int) -> WarpModel:
     warp.config.quiet = True  # no per-kernel load messages
     _refcount_external_streams(warp)
 
-    from .mujoco_c import _add_touch_sensors
-    from .scene import build_spec
+    from .mujoco_c import build_spec_c
     from .warp_period import add_scratch_actuators, scratch_adr
 
-    spec = build_spec(cfg)
-    _add_touch_sensors(spec, np.ones((N_SLOTS, MAX_DEPTH), bool))
+    spec = build_spec_c(cfg)
     add_scratch_actuators(spec, "slide")
     mc = spec.compile()
     # condim-4 elliptic contacts take 4 rows each; joint limits and the slide add a few

@@ -262,17 +262,15 @@ class ScaledMeshRollout:
 
     def superset(self, scale: float):
         """The superset MjModel (with touch sensors) whose object mesh is `scale` x its size."""
-        from .mujoco_c import _add_touch_sensors
-        from .scene import build_spec
+        from .mujoco_c import build_spec_c
 
         key = float(np.float32(scale))
         m = self._supersets.get(key)
         if m is None:
-            spec = build_spec(self.cfg)
+            spec = build_spec_c(self.cfg)
             mesh = spec.mesh(self.cfg.object.shape)
             vert = np.asarray(mesh.uservert, np.float64)
             mesh.uservert = (vert * key).tolist()
-            _add_touch_sensors(spec, np.ones((5, 3), bool))
             m = spec.compile()
             if (m.nq, m.nv, m.nu, m.nsensor) != (self._rollout.m.nq, self._rollout.m.nv,
                                                  self._rollout.m.nu, self._rollout.m.nsensor):

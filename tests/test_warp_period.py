@@ -6,17 +6,14 @@ import mujoco
 import numpy as np
 
 from mjx_gripper.config import Config, ObjectConfig
-from mjx_gripper.mujoco_c import _add_touch_sensors
-from mjx_gripper.scene import build_spec
-from mjx_gripper.types import MAX_DEPTH, N_SLOTS
+from mjx_gripper.mujoco_c import build_spec_c
 from mjx_gripper.warp_period import SCRATCH, add_scratch_actuators, scratch_adr
 
 CFG = Config(object=ObjectConfig(shape="capsule", size="large"))
 
 
 def _model(scratch: bool) -> mujoco.MjModel:
-    spec = build_spec(CFG)
-    _add_touch_sensors(spec, np.ones((N_SLOTS, MAX_DEPTH), bool))
+    spec = build_spec_c(CFG)
     if scratch:
         add_scratch_actuators(spec, "slide")
     return spec.compile()
