@@ -24,10 +24,11 @@ import types
 import mujoco
 import numpy as np
 
+from .fitness import CM
+
 # per-world fitness state, in this order, in the SCRATCH actuators' activations
 SCRATCH = ("fitness", "prev_h", "max_h", "init_h", "live", "half_x", "half_y", "half_z")
 SHAPES = ("sphere", "box", "capsule", "cylinder")  # the kernel's shape codes
-CM = 100.0  # fitness.step_fitness works in cm
 
 
 def add_scratch_actuators(spec: mujoco.MjSpec, joint: str) -> None:
@@ -61,7 +62,7 @@ def _kernel():
     import warp as wp
 
     @wp.kernel
-    def period_fitness(qpos: wp.array2d[float], oq: int, adr: int, shape: int,
+    def period_fitness(qpos: wp.array2d[float], oq: int, adr: int, shape: int, cm: float,
                        palm_radius: float, bonus: float, ground_tolerance: float,
                        act: wp.array2d[float]):
         w = wp.tid()
@@ -89,9 +90,9 @@ def _kernel():
                 low = z - hy * c - hx
             else:
                 low = z - hy * c - hx * wp.sqrt(wp.max(1.0 - c * c, 0.0))
-        j = z * 100.0
-        p = act[w, adr + 1] * 100.0
-        i = act[w, adr + 3] * 100.0
+        j = z * cm  # fitness.step_fitness works in cm
+        p = act[w, adr + 1] * cm
+        i = act[w, adr + 3] * cm
         moved = float(0.0)
         if j > p:
             moved = j - i
@@ -171,8 +172,8 @@ def period_step(n: int, *, object_qpos: int, scratch: int, shape: str, palm_radi
 
     def after(d):
         wp.launch(kernel, dim=d.nworld,
-                  inputs=[d.qpos, object_qpos, scratch, code, float(palm_radius), float(bonus),
-                          float(ground_tolerance)],
+                  inputs=[d.qpos, object_qpos, scratch, code, CM, float(palm_radius),
+                          float(bonus), float(ground_tolerance)],
                   outputs=[d.act])
 
     return steps_call(n, after)
