@@ -45,48 +45,33 @@ from mjx_gripper.warp_period import steps_call
 from mujoco.mjx.third_party import mujoco_warp as mjw
 from mujoco.mjx.third_party.mujoco_warp._src import warp_util
 
-out = Path(sys.argv[1])
-out.mkdir(parents=True, exist_ok=True)
-worlds = [int(x) for x in (sys.argv[2] if len(sys.argv) > 2 else "400,4000,16000").split(",")]
-shape = sys.argv[3] if len(sys.argv) > 3 else "capsule"
-size = sys.argv[4] if len(sys.argv) > 4 else "large"
-wp.config.quiet = True
-cfg = load_config(overrides={"object.shape": shape, "object.size": size})
-n_hands = 8
-roll = MujocoRollout(cfg, 1)
-active, length, height, angle, offset, scale = reference_worlds(cfg, ["full"], n_hands - 1)
-gap = None
-models = [roll.hand_model(active[i], length[i], height[i], scale[i]) for i in range(n_hands)]
-record = []
-roll.simulate(models, roll.idx, active, angle, offset, scale, gap, record=record)
-spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-first = int(0.4 / (cfg.controller.control_substeps * cfg.world.timestep))
-best = (-1, 0, 0)
-for k in range(first, len(record)):
-    for i, m in enumerate(models):
-        d = mujoco.MjData(m)
-        mujoco.mj_setState(m, d, record[k][0][i], spec)
-        mujoco.mj_forward(m, d)
-        best = max(best, (d.ncon, i, k))
-ncon, hand, period = best
-mjm = models[hand]
-mjd = mujoco.MjData(mjm)
-mujoco.mj_setState(mjm, mjd, record[period][0][hand], spec)
-mjd.ctrl[:] = record[period][1][hand]
-mujoco.mj_forward(mjm, mjd)
-cpw = mjx.make_data(mjx.put_model(mjm))._impl.contact.dist.shape[0]
-wm = warp_model(cfg, cpw)
-njmax = wm.constraints_per_world
-device = wp.get_device()
-res = {"device": jax.devices()[0].device_kind, "warp_device": str(device), "shape": shape,
-       "size": size, "hand": hand, "period": period, "contacts": int(ncon),
-       "contact_slots_per_world": cpw, "njmax": njmax, "nv": mjm.nv, "ngeom": mjm.ngeom,
-       "iterations_cap": mjm.opt.iterations, "by_worlds": {}}
-print(f"{res['device']}  {shape}/{size}  hand {hand}, period {period}: {ncon} contacts, "
-      f"nv {mjm.nv}, ngeom {mjm.ngeom}")
 
-
-step10 = steps_call(10)
+def profiled_state(shape: str = "capsule", size: str = "large", n_hands: int = 8):
+    """(cfg, MjModel, MjData, hand, period, contacts): the reference hand "full" and n_hands - 1
+    bench hands run by MuJoCo C through the script; the hand and control period (after the
+    object appears) with the most contacts, its state and controls set, forward computed."""
+    cfg = load_config(overrides={"object.shape": shape, "object.size": size})
+    roll = MujocoRollout(cfg, 1)
+    active, length, height, angle, offset, scale = reference_worlds(cfg, ["full"], n_hands - 1)
+    models = [roll.hand_model(active[i], length[i], height[i], scale[i]) for i in range(n_hands)]
+    record = []
+    roll.simulate(models, roll.idx, active, angle, offset, scale, None, record=record)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    first = int(0.4 / (cfg.controller.control_substeps * cfg.world.timestep))
+    best = (-1, 0, 0)
+    for k in range(first, len(record)):
+        for i, m in enumerate(models):
+            d = mujoco.MjData(m)
+            mujoco.mj_setState(m, d, record[k][0][i], spec)
+            mujoco.mj_forward(m, d)
+            best = max(best, (d.ncon, i, k))
+    ncon, hand, period = best
+    mjm = models[hand]
+    mjd = mujoco.MjData(mjm)
+    mujoco.mj_setState(mjm, mjd, record[period][0][hand], spec)
+    mjd.ctrl[:] = record[period][1][hand]
+    mujoco.mj_forward(mjm, mjd)
+    return cfg, mjm, mjd, hand, period, ncon
 
 
 def flat(trace, prefix=""):
@@ -111,104 +96,123 @@ def graph_step(mw, d, n):
     return 1e3 * (time.perf_counter() - t0) / n
 
 
-for w in worlds:
-    r = {}
-    mw = mjw.put_model(mjm)
-    d = mjw.put_data(mjm, mjd, nworld=w, naconmax=w * cpw, njmax=njmax)
-    mjw.step(mw, d)
-    wp.synchronize()
-    r["solver_niter"] = int(d.solver_niter.numpy().max())
-    r["ncon_total"] = int(d.nacon.numpy()[0])
-    if device.is_cuda:
-        r["warp_graph_ms"] = graph_step(mw, d, 200)
-        mw.opt.graph_conditional = False
-        r["warp_graph_no_conditional_ms"] = graph_step(mw, d, 50)
-        mw.opt.graph_conditional = True
-        # event trace of the captured step, summed over 20 replays
-        with warp_util.EventTracer(enabled=True) as tracer:
-            with wp.ScopedCapture() as cap:
-                mjw.step(mw, d)
-            total = defaultdict(float)
-            for _ in range(20):
-                wp.capture_launch(cap.graph)
-                wp.synchronize()
-                for key, ms in flat(tracer.trace()).items():
-                    total[key] += ms / 20
-        r["trace_ms"] = dict(total)
-    # kernel census of one eager step
-    wp.timing_begin(cuda_filter=wp.TIMING_ALL)
-    mjw.step(mw, d)
-    timing = wp.timing_end()
-    by_name = defaultdict(lambda: [0, 0.0])
-    for t in timing:
-        by_name[t.name][0] += 1
-        by_name[t.name][1] += t.elapsed
-    r["kernels_per_step"] = len(timing)
-    r["kernel_gpu_ms"] = float(sum(t.elapsed for t in timing))
-    r["top_kernels"] = sorted(([k, c, ms] for k, (c, ms) in by_name.items()),
-                              key=lambda x: -x[2])[:12]
-    # the same step through MJX in a lax.scan, vmapped over W worlds
-    mx = mjx.put_model(mjm, impl="warp")
-    d0 = mjx.make_data(mjm, impl="warp", naconmax=w * cpw, njmax=njmax)
-    qpos = jnp.tile(jnp.asarray(mjd.qpos, jnp.float32), (w, 1))
-    qvel = jnp.tile(jnp.asarray(mjd.qvel, jnp.float32), (w, 1))
-    ctrl = jnp.tile(jnp.asarray(mjd.ctrl, jnp.float32), (w, 1))
+if __name__ == "__main__":
+    out = Path(sys.argv[1])
+    out.mkdir(parents=True, exist_ok=True)
+    worlds = [int(x) for x in (sys.argv[2] if len(sys.argv) > 2 else "400,4000,16000").split(",")]
+    shape = sys.argv[3] if len(sys.argv) > 3 else "capsule"
+    size = sys.argv[4] if len(sys.argv) > 4 else "large"
+    wp.config.quiet = True
+    cfg, mjm, mjd, hand, period, ncon = profiled_state(shape, size)
+    cpw = mjx.make_data(mjx.put_model(mjm))._impl.contact.dist.shape[0]
+    wm = warp_model(cfg, cpw)
+    njmax = wm.constraints_per_world
+    device = wp.get_device()
+    res = {"device": jax.devices()[0].device_kind, "warp_device": str(device), "shape": shape,
+           "size": size, "hand": hand, "period": period, "contacts": int(ncon),
+           "contact_slots_per_world": cpw, "njmax": njmax, "nv": mjm.nv, "ngeom": mjm.ngeom,
+           "iterations_cap": mjm.opt.iterations, "by_worlds": {}}
+    print(f"{res['device']}  {shape}/{size}  hand {hand}, period {period}: {ncon} contacts, "
+          f"nv {mjm.nv}, ngeom {mjm.ngeom}")
+    step10 = steps_call(10)
+    for w in worlds:
+        r = {}
+        mw = mjw.put_model(mjm)
+        d = mjw.put_data(mjm, mjd, nworld=w, naconmax=w * cpw, njmax=njmax)
+        mjw.step(mw, d)
+        wp.synchronize()
+        r["solver_niter"] = int(d.solver_niter.numpy().max())
+        r["ncon_total"] = int(d.nacon.numpy()[0])
+        if device.is_cuda:
+            r["warp_graph_ms"] = graph_step(mw, d, 200)
+            mw.opt.graph_conditional = False
+            r["warp_graph_no_conditional_ms"] = graph_step(mw, d, 50)
+            mw.opt.graph_conditional = True
+            # event trace of the captured step, summed over 20 replays
+            with warp_util.EventTracer(enabled=True) as tracer:
+                with wp.ScopedCapture() as cap:
+                    mjw.step(mw, d)
+                total = defaultdict(float)
+                for _ in range(20):
+                    wp.capture_launch(cap.graph)
+                    wp.synchronize()
+                    for key, ms in flat(tracer.trace()).items():
+                        total[key] += ms / 20
+            r["trace_ms"] = dict(total)
+        # kernel census of one eager step
+        wp.timing_begin(cuda_filter=wp.TIMING_ALL)
+        mjw.step(mw, d)
+        timing = wp.timing_end()
+        by_name = defaultdict(lambda: [0, 0.0])
+        for t in timing:
+            by_name[t.name][0] += 1
+            by_name[t.name][1] += t.elapsed
+        r["kernels_per_step"] = len(timing)
+        r["kernel_gpu_ms"] = float(sum(t.elapsed for t in timing))
+        r["top_kernels"] = sorted(([k, c, ms] for k, (c, ms) in by_name.items()),
+                                  key=lambda x: -x[2])[:12]
+        # the same step through MJX in a lax.scan, vmapped over W worlds
+        mx = mjx.put_model(mjm, impl="warp")
+        d0 = mjx.make_data(mjm, impl="warp", naconmax=w * cpw, njmax=njmax)
+        qpos = jnp.tile(jnp.asarray(mjd.qpos, jnp.float32), (w, 1))
+        qvel = jnp.tile(jnp.asarray(mjd.qvel, jnp.float32), (w, 1))
+        ctrl = jnp.tile(jnp.asarray(mjd.ctrl, jnp.float32), (w, 1))
 
-    def scan(n, model, step, per_call):
-        def one(q, v, c):
-            dd = d0.replace(qpos=q, qvel=v, ctrl=c)
+        def scan(n, model, step, per_call):
+            def one(q, v, c):
+                dd = d0.replace(qpos=q, qvel=v, ctrl=c)
 
-            def body(x, _):
-                x = step(model, x)
-                return x, x._impl.solver_niter
-            dd, niter = jax.lax.scan(body, dd, None, length=n // per_call)
-            return dd.qpos, niter
-        return jax.jit(jax.vmap(one))
+                def body(x, _):
+                    x = step(model, x)
+                    return x, x._impl.solver_niter
+                dd, niter = jax.lax.scan(body, dd, None, length=n // per_call)
+                return dd.qpos, niter
+            return jax.jit(jax.vmap(one))
 
-    mjm6 = copy.copy(mjm)
-    mjm6.opt.tolerance = 1e-6
-    mx6 = mjx.put_model(mjm6, impl="warp")
-    for key, model, step, per_call in (("mjx_ffi", mx, mjx.step, 1),
-                                       ("mjx_ffi_tol6", mx6, mjx.step, 1),
-                                       ("mjx_ffi_10", mx, step10, 10)):
-        times = {}
-        for n in (50, 100):
-            f = scan(n, model, step, per_call)
-            t0 = time.perf_counter()
-            qn, niter = jax.block_until_ready(f(qpos, qvel, ctrl))
-            if per_call == 1:
-                niter = np.asarray(niter).reshape(w, n // per_call, -1).max(-1)
-                r[f"{key}_niter_mean"] = float(niter.mean())
-                r[f"{key}_niter_batch_max_mean"] = float(niter.max(0).mean())
-            times[f"compile_{n}_s"] = time.perf_counter() - t0
-            runs = []
-            for _ in range(3):
+        mjm6 = copy.copy(mjm)
+        mjm6.opt.tolerance = 1e-6
+        mx6 = mjx.put_model(mjm6, impl="warp")
+        for key, model, step, per_call in (("mjx_ffi", mx, mjx.step, 1),
+                                           ("mjx_ffi_tol6", mx6, mjx.step, 1),
+                                           ("mjx_ffi_10", mx, step10, 10)):
+            times = {}
+            for n in (50, 100):
+                f = scan(n, model, step, per_call)
                 t0 = time.perf_counter()
-                jax.block_until_ready(f(qpos, qvel, ctrl))
-                runs.append(time.perf_counter() - t0)
-            times[n] = float(np.median(runs))
-            r[f"{key}_qpos_{n}"] = np.asarray(qn[0]).tolist()
-        r[f"{key}_ms"] = 1e3 * (times[100] - times[50]) / 50
-        r[f"{key}_compile_s"] = times["compile_50_s"]
-    r["ffi_10_equals_ffi"] = all(r.pop(f"mjx_ffi_10_qpos_{n}") == r.pop(f"mjx_ffi_qpos_{n}")
-                                 for n in (50, 100))
-    res["by_worlds"][str(w)] = r
-    print(f" W={w}: {r['kernels_per_step']} kernels a step, {r['kernel_gpu_ms']:.3f} ms of "
-          f"kernel time (eager), solver iterations {r['solver_niter']}, "
-          f"{r['ncon_total'] / w:.1f} contacts a world")
-    if "warp_graph_ms" in r:
-        print(f"   warp graph {r['warp_graph_ms']:.3f} ms/step "
-              f"({w / r['warp_graph_ms'] * 1e3:,.0f} env-steps/s); without the conditional "
-              f"{r['warp_graph_no_conditional_ms']:.3f} ms")
-        for key, ms in sorted(r["trace_ms"].items()):
-            print(f"     {key:40s} {ms:8.3f} ms")
-    for key in ("mjx_ffi", "mjx_ffi_tol6", "mjx_ffi_10"):
-        niter = (f", solver iterations {r[key + '_niter_mean']:.2f} a world-step, "
-                 f"{r[key + '_niter_batch_max_mean']:.2f} the batch max"
-                 if key + "_niter_mean" in r else "")
-        print(f"   {key.replace('_', ' ')} in scan {r[key + '_ms']:.3f} ms/step "
-              f"({w / r[key + '_ms'] * 1e3:,.0f} env-steps/s){niter}")
-    print(f"   10 steps a call gives the same world 0 qpos: {r['ffi_10_equals_ffi']}")
-    for name, c, ms in r["top_kernels"][:8]:
-        print(f"     {c:4d} x {name[:60]:60s} {ms:8.3f} ms")
-    (out / f"warp-profile-{shape}-{size}.json").write_text(json.dumps(res, indent=1))
+                qn, niter = jax.block_until_ready(f(qpos, qvel, ctrl))
+                if per_call == 1:
+                    niter = np.asarray(niter).reshape(w, n // per_call, -1).max(-1)
+                    r[f"{key}_niter_mean"] = float(niter.mean())
+                    r[f"{key}_niter_batch_max_mean"] = float(niter.max(0).mean())
+                times[f"compile_{n}_s"] = time.perf_counter() - t0
+                runs = []
+                for _ in range(3):
+                    t0 = time.perf_counter()
+                    jax.block_until_ready(f(qpos, qvel, ctrl))
+                    runs.append(time.perf_counter() - t0)
+                times[n] = float(np.median(runs))
+                r[f"{key}_qpos_{n}"] = np.asarray(qn[0]).tolist()
+            r[f"{key}_ms"] = 1e3 * (times[100] - times[50]) / 50
+            r[f"{key}_compile_s"] = times["compile_50_s"]
+        r["ffi_10_equals_ffi"] = all(r.pop(f"mjx_ffi_10_qpos_{n}") == r.pop(f"mjx_ffi_qpos_{n}")
+                                     for n in (50, 100))
+        res["by_worlds"][str(w)] = r
+        print(f" W={w}: {r['kernels_per_step']} kernels a step, {r['kernel_gpu_ms']:.3f} ms of "
+              f"kernel time (eager), solver iterations {r['solver_niter']}, "
+              f"{r['ncon_total'] / w:.1f} contacts a world")
+        if "warp_graph_ms" in r:
+            print(f"   warp graph {r['warp_graph_ms']:.3f} ms/step "
+                  f"({w / r['warp_graph_ms'] * 1e3:,.0f} env-steps/s); without the conditional "
+                  f"{r['warp_graph_no_conditional_ms']:.3f} ms")
+            for key, ms in sorted(r["trace_ms"].items()):
+                print(f"     {key:40s} {ms:8.3f} ms")
+        for key in ("mjx_ffi", "mjx_ffi_tol6", "mjx_ffi_10"):
+            niter = (f", solver iterations {r[key + '_niter_mean']:.2f} a world-step, "
+                     f"{r[key + '_niter_batch_max_mean']:.2f} the batch max"
+                     if key + "_niter_mean" in r else "")
+            print(f"   {key.replace('_', ' ')} in scan {r[key + '_ms']:.3f} ms/step "
+                  f"({w / r[key + '_ms'] * 1e3:,.0f} env-steps/s){niter}")
+        print(f"   10 steps a call gives the same world 0 qpos: {r['ffi_10_equals_ffi']}")
+        for name, c, ms in r["top_kernels"][:8]:
+            print(f"     {c:4d} x {name[:60]:60s} {ms:8.3f} ms")
+        (out / f"warp-profile-{shape}-{size}.json").write_text(json.dumps(res, indent=1))
