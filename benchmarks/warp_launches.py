@@ -20,10 +20,9 @@ from collections import Counter
 from pathlib import Path
 
 import warp as wp
-from warp_profile import profiled_state
-
 from mujoco import mjx
 from mujoco.mjx.third_party import mujoco_warp as mjw
+from warp_profile import profiled_state
 
 # innermost match wins: fine stages first
 STAGES = ("_solver_iteration", "_linesearch", "make_constraint", "collision", "sensor_pos",

@@ -36,14 +36,14 @@ import mujoco
 import numpy as np
 import warp as wp
 from mujoco import mjx
+from mujoco.mjx.third_party import mujoco_warp as mjw
+from mujoco.mjx.third_party.mujoco_warp._src import warp_util
 
 from mjx_gripper.config import load_config
 from mjx_gripper.mujoco_c import MujocoRollout
 from mjx_gripper.reference import reference_worlds
 from mjx_gripper.rollout import warp_model
 from mjx_gripper.warp_period import steps_call
-from mujoco.mjx.third_party import mujoco_warp as mjw
-from mujoco.mjx.third_party.mujoco_warp._src import warp_util
 
 
 def profiled_state(shape: str = "capsule", size: str = "large", n_hands: int = 8):
