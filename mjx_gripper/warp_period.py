@@ -18,6 +18,7 @@ against a model without them, not what happens (rollout.WarpModel).
 
 from __future__ import annotations
 
+import copy
 import functools
 import types
 
@@ -110,15 +111,32 @@ def _kernel():
     return period_fitness
 
 
+def without_sensors(m):
+    """A shallow copy of the mujoco_warp Model `m` with sensors disabled (same arrays)."""
+    from mujoco.mjx.third_party.mujoco_warp._src.types import DisableBit
+
+    opt = copy.copy(m.opt)
+    opt.disableflags = int(opt.disableflags) | int(DisableBit.SENSOR)
+    quiet = copy.copy(m)
+    quiet.opt = opt
+    return quiet
+
+
 class _PeriodSteps:
-    """Stands in for the mujoco_warp module inside a copy of MJX's step shim."""
+    """Stands in for the mujoco_warp module inside a copy of MJX's step shim.
+
+    Sensors are computed on the period's last step only: the script reads them (touch) once per
+    period, from the state the period ends in, and they feed nothing in the physics. That leaves
+    16 of a step's ~164 GPU operations out of the other steps (benchmarks/NOTES.md, section 11).
+    """
 
     def __init__(self, mjwarp, n: int, after):
         self._mjwarp, self._n, self._after = mjwarp, n, after
 
     def step(self, m, d):
-        for _ in range(self._n):
-            self._mjwarp.step(m, d)
+        quiet = without_sensors(m)
+        for i in range(self._n):
+            self._mjwarp.step(m if i == self._n - 1 else quiet, d)
             if self._after is not None:
                 self._after(d)
 
