@@ -6,8 +6,10 @@
 #      worlds, default 400; 0 skips it), into $OUT;
 #   2. if PERSTEP=1, the same bench with run.warp_fused=false (one call per physics step) at
 #      PERSTEP_BATCHES (default 400,16000), into $OUT/per-step: the baseline on the same card;
-#   3. if PROFILE=1, the MuJoCo Warp step profile (benchmarks/warp_profile.py at WORLDS);
-#   4. if CHECK is not 0 and over 60 s are left, the reference-hand check on the GPU.
+#   3. for each RUNSxGENERATIONS in EVOLVE (e.g. "1x6 30x3"), benchmarks/gpu_evolve.py on the
+#      large capsule with Warp (run.warp_fused=EVOLVE_FUSED, default true): seconds a generation;
+#   4. if PROFILE=1, the MuJoCo Warp step profile (benchmarks/warp_profile.py at WORLDS);
+#   5. if CHECK is not 0 and over 60 s are left, the reference-hand check on the GPU.
 # LIMIT (s, default 300) bounds the call. Results to $OUT.
 start=$(date +%s)
 left() { echo $(( $1 - ($(date +%s) - start) )); }
@@ -24,6 +26,11 @@ timeout $(( $(left ${LIMIT:-300}) * 1 / 2 )) python3 -m mjx_gripper bench --back
     --backend warp --object capsule --size large --batches ${PERSTEP_BATCHES:-400,16000} \
     --steps 600 --peer 0 --budget 60 --set run.warp_fused=false --out $OUT/per-step 2>&1 \
     | filter | tee $OUT/bench-warp-per-step.log
+[ -n "$EVOLVE" ] && for spec in $EVOLVE; do  # e.g. "1x6 30x3": runs x generations
+    timeout $(( $(left ${LIMIT:-300}) - 20 )) python3 benchmarks/gpu_evolve.py $OUT capsule \
+        ${spec%x*} ${spec#*x} 4000 run.backend=warp run.warp_fused=${EVOLVE_FUSED:-true} 2>&1 \
+        | filter | tee -a $OUT/evolve.log
+done
 [ "$PROFILE" = 1 ] && timeout $(( $(left ${LIMIT:-300}) - 15 )) \
     python3 benchmarks/warp_profile.py $OUT ${WORLDS:-400,16000} 2>&1 \
     | filter | tee $OUT/warp-profile.log
