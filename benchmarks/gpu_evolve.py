@@ -20,6 +20,7 @@ from mjx_gripper.evaluation import Evaluator
 from mjx_gripper.io.run_dir import RunDir
 
 out, shape, n_runs, gens = Path(sys.argv[1]), sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+out.mkdir(parents=True, exist_ok=True)
 steps = int(sys.argv[5]) if len(sys.argv) > 5 else 4000
 extra = dict(a.split("=", 1) for a in sys.argv[6:])
 sizes = ["large", "medium", "small"] if shape != "cylinder" else ["large"]
