@@ -5,7 +5,7 @@ Usage: python benchmarks/njmax_study.py OUTDIR [N_RANDOM] [SHAPES] [SIZE]
 MuJoCo Warp allocates `njmax` constraint rows per world and `naconmax` contacts for the batch,
 and many of its solver kernels run over that capacity, not over the rows in use (the dense
 Hessian build loops over all njmax rows of every world in every Newton iteration). The rollout
-sizes them from the JAX backend's contact slots: njmax = 4 x slots + 2 njnt + 8 (248 rows for
+sizes them from the JAX backend's contact slots: njmax = 4 x slots + 2 njnt + 8 (238 rows for
 the capsule), naconmax = slots per world. This measures what the grasps use: the reference
 hands and N_RANDOM bench hands per shape, through the script at the four training angles, each
 period's 10 steps replayed with mj_step from the recorded state and controls, and the largest

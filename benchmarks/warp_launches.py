@@ -24,6 +24,8 @@ from mujoco import mjx
 from mujoco.mjx.third_party import mujoco_warp as mjw
 from warp_profile import profiled_state
 
+from mjx_gripper.rollout import constraint_rows
+
 # innermost match wins: fine stages first
 STAGES = ("_solver_iteration", "_linesearch", "make_constraint", "collision", "sensor_pos",
           "sensor_vel", "sensor_acc", "_energy_pos", "_energy_vel", "solve", "fwd_position",
@@ -90,7 +92,7 @@ def main():
     mw = mjw.put_model(mjm)
     for k, v in opts.items():
         setattr(mw.opt, k, type(getattr(mw.opt, k))(int(v)))
-    d = mjw.put_data(mjm, mjd, nworld=w, naconmax=w * cpw, njmax=4 * cpw + 2 * mjm.njnt + 8)
+    d = mjw.put_data(mjm, mjd, nworld=w, naconmax=w * cpw, njmax=constraint_rows(mjm.njnt, cpw))
     mjw.step(mw, d)  # load the kernels
     wp.synchronize()
     counts, iters = census(mw, d)

@@ -111,6 +111,12 @@ def _refcount_external_streams(warp) -> None:
     stream_cls._mjx_gripper_refcount = True
 
 
+def constraint_rows(njnt: int, contacts_per_world: int) -> int:
+    """Constraint rows per world the Warp data is given (njmax): condim-4 elliptic contacts take
+    4 rows each; joint limits and the slide add a few."""
+    return 4 * contacts_per_world + 2 * njnt + 8
+
+
 def warp_model(cfg: Config, contacts_per_world: int) -> WarpModel:
     """The Warp-side model for `cfg` (imports warp; raises ImportError without it)."""
     import warp  # a clear ImportError here rather than deep inside MJX
@@ -124,9 +130,8 @@ def warp_model(cfg: Config, contacts_per_world: int) -> WarpModel:
     spec = build_spec_c(cfg)
     add_scratch_actuators(spec, "slide")
     mc = spec.compile()
-    # condim-4 elliptic contacts take 4 rows each; joint limits and the slide add a few
     return WarpModel(mc, mjx.put_model(mc, impl="warp"), contacts_per_world,
-                     4 * contacts_per_world + 2 * mc.njnt + 8, scratch_adr(mc))
+                     constraint_rows(mc.njnt, contacts_per_world), scratch_adr(mc))
 
 
 def warp_data(warp: WarpModel, num_worlds: int) -> mjx.Data:
