@@ -19,6 +19,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import warp as wp
 from mujoco import mjx
 from mujoco.mjx.third_party import mujoco_warp as mjw
@@ -42,10 +43,13 @@ def stage() -> str:
     return "other"
 
 
-def census(mw, d) -> tuple[Counter, int]:
-    """(operations by stage, solver iterations run) for one eager mujoco_warp.step."""
+def census(mw, d) -> tuple[Counter, int, int]:
+    """(operations by stage, solver iterations run, empty calls skipped) for one eager
+    mujoco_warp.step. A launch over zero threads (a feature the model lacks: flex, tendons,
+    equality constraints, ...) is skipped by Warp and puts no node in a graph: not counted."""
     counts: Counter = Counter()
     iters = [0]
+    empty = [0]
     saved = {}
 
     def wrap(owner, name, tag):
@@ -53,7 +57,10 @@ def census(mw, d) -> tuple[Counter, int]:
         saved[(owner, name)] = fn
 
         def counted(*a, **k):
-            counts[(stage(), tag)] += 1
+            if size(tag, a, k) > 0:  # Warp skips empty launches: no graph node
+                counts[(stage(), tag)] += 1
+            else:
+                empty[0] += 1
             return fn(*a, **k)
         setattr(owner, name, counted)
 
@@ -76,7 +83,17 @@ def census(mw, d) -> tuple[Counter, int]:
         for (owner, name), fn in saved.items():
             setattr(owner, name, fn)
         solver._solver_iteration = it
-    return counts, iters[0]
+    return counts, iters[0], empty[0]
+
+
+def size(tag: str, a: tuple, k: dict) -> int:
+    """Threads (kernels) or elements (copies, memsets) of one wrapped call."""
+    if tag == "kernel":
+        dim = k["dim"] if "dim" in k else a[1]
+        return int(np.prod(dim if isinstance(dim, (tuple, list)) else (dim,)))
+    if tag == "copy":
+        return int(k.get("count") or (a[1] if len(a) > 1 else k["src"]).size)
+    return int(a[0].size)  # array.zero_ / fill_: a[0] is the array
 
 
 def main():
@@ -95,7 +112,7 @@ def main():
     d = mjw.put_data(mjm, mjd, nworld=w, naconmax=w * cpw, njmax=constraint_rows(mjm.njnt, cpw))
     mjw.step(mw, d)  # load the kernels
     wp.synchronize()
-    counts, iters = census(mw, d)
+    counts, iters, empty = census(mw, d)
     by_stage = Counter()
     for (s, _), c in counts.items():
         by_stage[s] += c
@@ -107,12 +124,13 @@ def main():
            "operations_in_solver_iterations": per_iter,
            "operations_per_solver_iteration": per_iter / max(iters, 1),
            "operations_outside_iterations": total - per_iter,
+           "empty_calls_skipped": empty,
            "by_stage": dict(by_stage.most_common()),
            "by_kind": dict(Counter(t for (_, t) in counts.elements()))}
     print(f"{shape}/{size}, {w} worlds, {ncon} contacts, options {opts or 'default'}: "
           f"{total} operations a step ({res['by_kind']}); {iters} solver iterations of "
           f"{res['operations_per_solver_iteration']:.1f} each; "
-          f"{res['operations_outside_iterations']} outside them")
+          f"{res['operations_outside_iterations']} outside them; {empty} empty calls skipped")
     for s, c in by_stage.most_common():
         print(f"  {s:20s} {c:5d}")
     tag = "-".join(f"{k}{v}" for k, v in opts.items())

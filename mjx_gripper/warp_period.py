@@ -127,7 +127,7 @@ class _PeriodSteps:
 
     Sensors are computed on the period's last step only: the script reads them (touch) once per
     period, from the state the period ends in, and they feed nothing in the physics. That leaves
-    16 of a step's ~164 GPU operations out of the other steps (benchmarks/NOTES.md, section 11).
+    6 of a step's ~130 GPU operations out of the other steps (benchmarks/NOTES.md, section 11).
     """
 
     def __init__(self, mjwarp, n: int, after):
