@@ -91,3 +91,9 @@ bench: $(VENV)/.installed
 	$(VENV)/bin/mjx-gripper bench $(BENCH_ARGS)
 
 .PHONY: robustness sweep report render bench
+
+# make lint: ruff over the package, tests, benchmarks and notebooks (pyproject.toml's rules)
+lint: $(VENV)/.installed
+	$(VENV)/bin/ruff check .
+
+.PHONY: lint

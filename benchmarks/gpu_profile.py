@@ -103,5 +103,6 @@ print(f"{res['device']}  {shape}/{size}  W={w}  slots/world={res['contact_slots'
 for k in ("step", "forward", "collision", "no_contact", "solver_1"):
     r = res[k]
     print(f"  {k:11s} {r['ms_per_step']:8.2f} ms/step  "
-          f"{w / r['ms_per_step'] * 1e3:12.0f} env-steps/s  (compile+first {r['compile_and_first_s']:.0f} s)")
+          f"{w / r['ms_per_step'] * 1e3:12.0f} env-steps/s  "
+          f"(compile+first {r['compile_and_first_s']:.0f} s)")
 (out / f"profile-{shape}-{w}.json").write_text(json.dumps(res, indent=1))

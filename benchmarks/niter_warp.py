@@ -17,11 +17,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import warp as wp
+from mujoco.mjx.third_party import mujoco_warp as mjw
 
 from mjx_gripper.bench import bench_worlds
 from mjx_gripper.config import load_config
 from mjx_gripper.mujoco_c import MujocoRollout
-from mujoco.mjx.third_party import mujoco_warp as mjw
 
 out = Path(sys.argv[1])
 n = int(sys.argv[2]) if len(sys.argv) > 2 else 8

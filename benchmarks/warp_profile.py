@@ -160,7 +160,7 @@ if __name__ == "__main__":
 
         def scan(n, model, step, per_call):
             def one(q, v, c):
-                dd = d0.replace(qpos=q, qvel=v, ctrl=c)
+                dd = d0.replace(qpos=q, qvel=v, ctrl=c)  # noqa: B023 - used in this iteration
 
                 def body(x, _):
                     x = step(model, x)

@@ -92,13 +92,13 @@ def _refcount_external_streams(warp) -> None:
     live: dict[int, int] = {}
     init, delete = stream_cls.__init__, stream_cls.__del__
 
-    def __init__(self, *args, **kwargs):
+    def __init__(self, *args, **kwargs):  # noqa: N807 - replaces Stream.__init__
         init(self, *args, **kwargs)
         if kwargs.get("cuda_stream"):  # an external stream: registered, not owned
             self._mjx_gripper_key = int(self.cuda_stream)
             live[self._mjx_gripper_key] = live.get(self._mjx_gripper_key, 0) + 1
 
-    def __del__(self):
+    def __del__(self):  # noqa: N807 - replaces Stream.__del__
         key = getattr(self, "_mjx_gripper_key", None)
         if key is not None:
             live[key] -= 1

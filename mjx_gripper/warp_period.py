@@ -94,7 +94,7 @@ def _kernel():
         j = z * cm  # fitness.step_fitness works in cm
         p = act[w, adr + 1] * cm
         i = act[w, adr + 3] * cm
-        moved = float(0.0)
+        moved = float(0.0)  # noqa: UP018 - Warp: a mutable local, not a constant
         if j > p:
             moved = j - i
         elif j < p:

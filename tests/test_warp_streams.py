@@ -21,7 +21,7 @@ def _fake_warp(calls):
 
 def test_stream_stays_registered_while_a_wrapper_lives():
     calls = []
-    warp, Stream = _fake_warp(calls)
+    warp, Stream = _fake_warp(calls)  # noqa: N806 - the class under test
     _refcount_external_streams(warp)
     _refcount_external_streams(warp)  # idempotent: one patch, not two
     old = Stream("cuda:0", cuda_stream=42)
@@ -36,7 +36,7 @@ def test_stream_stays_registered_while_a_wrapper_lives():
 
 def test_owned_streams_unchanged():
     calls = []
-    warp, Stream = _fake_warp(calls)
+    warp, Stream = _fake_warp(calls)  # noqa: N806 - the class under test
     _refcount_external_streams(warp)
     s = Stream("cuda:0")  # Warp's own stream: destroyed when collected, as before
     key = s.cuda_stream
