@@ -7,8 +7,9 @@ its genome applied as in the Warp rollout, are run by MuJoCo C through the scrip
 control period (after the object appears) with the most contacts give the state profiled.
 That state is copied into W worlds and stepped on the GPU in three layers:
   warp_graph    MuJoCo Warp alone, one step captured as a CUDA graph and replayed
-                (the floor: no JAX, no script); also with graph_conditional off (the solver then
-                runs all opt.iterations instead of stopping when every world has converged)
+                (the floor: no JAX, no script), with its top-level node count; also with
+                graph_conditional off (the solver then runs all opt.iterations instead of
+                stopping when every world has converged): ms over nodes is the cost of a node
   trace         MuJoCo Warp's own event trace of that graph: ms per stage of the step
   kernels       every kernel of one step run eagerly (Warp's CUDA activity timing): how many,
                 how long on the GPU, and the longest ones
@@ -84,7 +85,21 @@ def flat(trace, prefix=""):
     return rows
 
 
-def graph_step(mw, d, n):
+def graph_nodes(graph) -> int | None:
+    """Top-level nodes of a captured CUDA graph (cuGraphGetNodes; a conditional node, which holds
+    the solver loop, counts as one). None where the driver call is unavailable."""
+    try:
+        import ctypes
+        n = ctypes.c_size_t(0)
+        rc = ctypes.CDLL("libcuda.so.1").cuGraphGetNodes(
+            ctypes.c_void_p(getattr(graph.graph, "value", graph.graph)), None, ctypes.byref(n))
+        return int(n.value) if rc == 0 else None
+    except (OSError, AttributeError, TypeError):
+        return None
+
+
+def graph_step(mw, d, n) -> tuple[float, int | None]:
+    """(ms a step, top-level graph nodes): one step captured as a CUDA graph, replayed n times."""
     with wp.ScopedCapture() as cap:
         mjw.step(mw, d)
     wp.capture_launch(cap.graph)  # warm
@@ -93,7 +108,7 @@ def graph_step(mw, d, n):
     for _ in range(n):
         wp.capture_launch(cap.graph)
     wp.synchronize()
-    return 1e3 * (time.perf_counter() - t0) / n
+    return 1e3 * (time.perf_counter() - t0) / n, graph_nodes(cap.graph)
 
 
 if __name__ == "__main__":
@@ -124,9 +139,10 @@ if __name__ == "__main__":
         r["solver_niter"] = int(d.solver_niter.numpy().max())
         r["ncon_total"] = int(d.nacon.numpy()[0])
         if device.is_cuda:
-            r["warp_graph_ms"] = graph_step(mw, d, 200)
+            r["warp_graph_ms"], r["warp_graph_nodes"] = graph_step(mw, d, 200)
             mw.opt.graph_conditional = False
-            r["warp_graph_no_conditional_ms"] = graph_step(mw, d, 50)
+            r["warp_graph_no_conditional_ms"], r["warp_graph_no_conditional_nodes"] = \
+                graph_step(mw, d, 50)
             mw.opt.graph_conditional = True
             # event trace of the captured step, summed over 20 replays
             with warp_util.EventTracer(enabled=True) as tracer:
@@ -202,8 +218,10 @@ if __name__ == "__main__":
               f"{r['ncon_total'] / w:.1f} contacts a world")
         if "warp_graph_ms" in r:
             print(f"   warp graph {r['warp_graph_ms']:.3f} ms/step "
-                  f"({w / r['warp_graph_ms'] * 1e3:,.0f} env-steps/s); without the conditional "
-                  f"{r['warp_graph_no_conditional_ms']:.3f} ms")
+                  f"({w / r['warp_graph_ms'] * 1e3:,.0f} env-steps/s, "
+                  f"{r['warp_graph_nodes']} top-level nodes); without the conditional "
+                  f"{r['warp_graph_no_conditional_ms']:.3f} ms "
+                  f"({r['warp_graph_no_conditional_nodes']} nodes)")
             for key, ms in sorted(r["trace_ms"].items()):
                 print(f"     {key:40s} {ms:8.3f} ms")
         for key in ("mjx_ffi", "mjx_ffi_tol6", "mjx_ffi_10"):
