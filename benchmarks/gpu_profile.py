@@ -27,7 +27,7 @@ from mujoco import mjx
 from mjx_gripper.bench import bench_worlds
 from mjx_gripper.config import load_config
 from mjx_gripper.model import apply_genome, batch_in_axes
-from mjx_gripper.rollout import initial_qpos
+from mjx_gripper.rollout import contact_slots, initial_qpos
 from mjx_gripper.scene import build_model
 
 out = Path(sys.argv[1])
@@ -88,7 +88,7 @@ def collision(mo, dd):
 
 
 res = {"device": jax.devices()[0].device_kind, "shape": shape, "size": size, "worlds": w,
-       "contact_slots": int(mjx.make_data(mjx.put_model(m))._impl.contact.dist.shape[0]),
+       "contact_slots": contact_slots(mjx.put_model(m)),
        "setup_300_steps_s": setup_s}
 res["step"] = timed(mjx.step, models)
 res["forward"] = timed(mjx.forward, models)

@@ -25,7 +25,7 @@ from mujoco import mjx
 from mujoco.mjx.third_party import mujoco_warp as mjw
 from warp_profile import profiled_state
 
-from mjx_gripper.rollout import constraint_rows
+from mjx_gripper.rollout import constraint_rows, contact_slots
 
 # innermost match wins: fine stages first
 STAGES = ("_solver_iteration", "_linesearch", "make_constraint", "collision", "sensor_pos",
@@ -105,7 +105,7 @@ def main():
     opts = dict(a.split("=", 1) for a in sys.argv[5:])
     wp.config.quiet = True
     cfg, mjm, mjd, hand, period, ncon = profiled_state(shape, size)
-    cpw = mjx.make_data(mjx.put_model(mjm))._impl.contact.dist.shape[0]
+    cpw = contact_slots(mjx.put_model(mjm))
     mw = mjw.put_model(mjm)
     for k, v in opts.items():
         setattr(mw.opt, k, type(getattr(mw.opt, k))(int(v)))

@@ -43,7 +43,7 @@ from mujoco.mjx.third_party.mujoco_warp._src import warp_util
 from mjx_gripper.config import load_config
 from mjx_gripper.mujoco_c import MujocoRollout
 from mjx_gripper.reference import reference_worlds
-from mjx_gripper.rollout import warp_model
+from mjx_gripper.rollout import constraint_rows, contact_slots
 from mjx_gripper.warp_period import steps_call
 
 
@@ -119,9 +119,8 @@ if __name__ == "__main__":
     size = sys.argv[4] if len(sys.argv) > 4 else "large"
     wp.config.quiet = True
     cfg, mjm, mjd, hand, period, ncon = profiled_state(shape, size)
-    cpw = mjx.make_data(mjx.put_model(mjm))._impl.contact.dist.shape[0]
-    wm = warp_model(cfg, cpw)
-    njmax = wm.constraints_per_world
+    cpw = contact_slots(mjx.put_model(mjm))
+    njmax = constraint_rows(mjm.njnt, cpw)
     device = wp.get_device()
     res = {"device": jax.devices()[0].device_kind, "warp_device": str(device), "shape": shape,
            "size": size, "hand": hand, "period": period, "contacts": int(ncon),

@@ -109,7 +109,7 @@ class Evaluator:
         if self.backend in ("mjx", "warp"):
             from mujoco import mjx
 
-            from .rollout import initial_qpos, make_rollout, warp_model
+            from .rollout import contact_slots, initial_qpos, make_rollout, warp_model
             from .scene import build_model
 
             m, self.idx = build_model(cfg)
@@ -118,8 +118,7 @@ class Evaluator:
             self._warp_data, self._warp_data_n = None, 0  # template for the last world count
             if self.backend == "warp":
                 try:
-                    self._warp = warp_model(
-                        cfg, mjx.make_data(self._mx)._impl.contact.dist.shape[0])
+                    self._warp = warp_model(cfg, contact_slots(self._mx))
                 except ImportError as e:
                     raise RuntimeError("run.backend = 'warp' needs the warp-lang package "
                                        "(pip install 'warp-lang==1.18.0')") from e

@@ -111,6 +111,12 @@ def _refcount_external_streams(warp) -> None:
     stream_cls._mjx_gripper_refcount = True
 
 
+def contact_slots(mx: mjx.Model) -> int:
+    """Contact slots per world that MJX's JAX backend allocates for `mx` (its explicit pairs);
+    the Warp data gets as many contacts per world."""
+    return int(mjx.make_data(mx)._impl.contact.dist.shape[0])
+
+
 def constraint_rows(njnt: int, contacts_per_world: int) -> int:
     """Constraint rows per world the Warp data is given (njmax): condim-4 elliptic contacts take
     4 rows each; joint limits and the slide add a few."""
