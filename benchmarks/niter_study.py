@@ -19,7 +19,7 @@ import numpy as np
 
 from mjx_gripper.bench import bench_worlds
 from mjx_gripper.config import load_config
-from mjx_gripper.mujoco_c import MujocoRollout
+from mjx_gripper.mujoco_c import MujocoRollout, restore_period
 
 out = Path(sys.argv[1])
 n = int(sys.argv[2]) if len(sys.argv) > 2 else 100
@@ -32,15 +32,12 @@ models = [roll.hand_model(active[i], length[i], height[i], scale[i]) for i in ra
 record = []
 t0 = time.perf_counter()
 outcome = roll.simulate(models, roll.idx, active, angle, offset, scale, gap, record=record)
-spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
 sub, cap = cfg.controller.control_substeps, cfg.physics.iterations
 d = mujoco.MjData(models[0])
 niter = np.zeros((len(record) * sub, n), np.int32)
-for k, (state, ctrl) in enumerate(record):
+for k in range(len(record)):
     for i, m in enumerate(models):
-        mujoco.mj_setState(m, d, state[i], spec)
-        d.qacc_warmstart[:] = 0.0  # the rollout starts each control period cold, as here
-        d.ctrl[:] = ctrl[i]
+        restore_period(m, d, record, k, i)
         for j in range(sub):
             mujoco.mj_step(m, d)
             niter[k * sub + j, i] = d.solver_niter[0]

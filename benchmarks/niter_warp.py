@@ -21,7 +21,7 @@ from mujoco.mjx.third_party import mujoco_warp as mjw
 
 from mjx_gripper.bench import bench_worlds
 from mjx_gripper.config import load_config
-from mjx_gripper.mujoco_c import MujocoRollout
+from mjx_gripper.mujoco_c import MujocoRollout, restore_period
 
 out = Path(sys.argv[1])
 n = int(sys.argv[2]) if len(sys.argv) > 2 else 8
@@ -37,8 +37,7 @@ roll.simulate(models, roll.idx, active, angle, offset, scale, gap, record=record
 # periods from the object's appearance (~0.5 s) to the end, where contacts happen
 first = int(0.4 / (cfg.controller.control_substeps * cfg.world.timestep))
 periods = np.linspace(first, len(record) - 1, n_periods).astype(int)
-spec, sub, cap = mujoco.mjtState.mjSTATE_FULLPHYSICS, cfg.controller.control_substeps, \
-    cfg.physics.iterations
+sub, cap = cfg.controller.control_substeps, cfg.physics.iterations
 result = {"worlds": n, "periods": periods.tolist(), "cap": cap}
 t0 = time.perf_counter()
 with wp.ScopedDevice("cpu"):
@@ -49,10 +48,7 @@ with wp.ScopedDevice("cpu"):
             mw = mjw.put_model(m)
             d = mujoco.MjData(m)
             for k in periods:
-                state, ctrl = record[k]
-                mujoco.mj_setState(m, d, state[i], spec)
-                d.ctrl[:] = ctrl[i]
-                d.qacc_warmstart[:] = 0.0
+                restore_period(m, d, record, k, i)
                 dw = mjw.put_data(m, d, nconmax=64, njmax=400)
                 for _ in range(sub):
                     mujoco.mj_step(m, d)

@@ -41,7 +41,7 @@ from mujoco.mjx.third_party import mujoco_warp as mjw
 from mujoco.mjx.third_party.mujoco_warp._src import warp_util
 
 from mjx_gripper.config import load_config
-from mjx_gripper.mujoco_c import MujocoRollout
+from mjx_gripper.mujoco_c import MujocoRollout, restore_period
 from mjx_gripper.reference import reference_worlds
 from mjx_gripper.rollout import constraint_rows, contact_slots
 from mjx_gripper.warp_period import steps_call
@@ -57,20 +57,18 @@ def profiled_state(shape: str = "capsule", size: str = "large", n_hands: int = 8
     models = [roll.hand_model(active[i], length[i], height[i], scale[i]) for i in range(n_hands)]
     record = []
     roll.simulate(models, roll.idx, active, angle, offset, scale, None, record=record)
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     first = int(0.4 / (cfg.controller.control_substeps * cfg.world.timestep))
     best = (-1, 0, 0)
     for k in range(first, len(record)):
         for i, m in enumerate(models):
             d = mujoco.MjData(m)
-            mujoco.mj_setState(m, d, record[k][0][i], spec)
+            restore_period(m, d, record, k, i)
             mujoco.mj_forward(m, d)
             best = max(best, (d.ncon, i, k))
     ncon, hand, period = best
     mjm = models[hand]
     mjd = mujoco.MjData(mjm)
-    mujoco.mj_setState(mjm, mjd, record[period][0][hand], spec)
-    mjd.ctrl[:] = record[period][1][hand]
+    restore_period(mjm, mjd, record, period, hand)
     mujoco.mj_forward(mjm, mjd)
     return cfg, mjm, mjd, hand, period, ncon
 

@@ -81,6 +81,17 @@ def build_hand_model_c(cfg: Config, active, length, height) -> tuple[mujoco.MjMo
     return m, _index(m, cfg, cfg.object.size)
 
 
+def restore_period(m: mujoco.MjModel, d: mujoco.MjData, record: list, period: int,
+                   world: int) -> None:
+    """Sets `d` to `world`'s state and controls at the start of control `period` of a
+    `MujocoRollout.simulate(record=...)` list, with the cold warm start the rollout gives every
+    period: `control_substeps` mj_steps from here replay that period's steps."""
+    state, ctrl = record[period]
+    mujoco.mj_setState(m, d, state[world], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    d.ctrl[:] = ctrl[world]
+    d.qacc_warmstart[:] = 0.0
+
+
 class MujocoRollout:
     """Callable with the MJX rollout's signature, returning a numpy Outcome."""
 
