@@ -3,13 +3,14 @@
 Usage: python benchmarks/njmax_study.py OUTDIR [N_RANDOM] [SHAPES] [SIZE]
 
 MuJoCo Warp allocates `njmax` constraint rows per world and `naconmax` contacts for the batch,
-and many of its solver kernels run over that capacity, not over the rows in use (the dense
-Hessian build loops over all njmax rows of every world in every Newton iteration). The rollout
-sizes them from the JAX backend's contact slots: njmax = 4 x slots + 2 njnt + 8 (238 rows for
-the capsule), naconmax = slots per world. This measures what the grasps use: the reference
-hands and N_RANDOM bench hands per shape, through the script at the four training angles, each
-period's 10 steps replayed with mj_step from the recorded state and controls, and the largest
-d.nefc and d.ncon over all steps. Writes OUTDIR/njmax-<size>.json.
+and many of its solver kernels are launched over that capacity, not over the rows in use
+(their threads past a world's rows return at once; the dense Hessian build stops at them). The
+rollout sizes them from the JAX backend's contact slots: njmax = 4 x slots + 2 njnt + 8 (238
+rows for the capsule), naconmax = slots per world. This measures what the grasps use: the
+reference hands and N_RANDOM bench hands per shape, through the script at the four training
+angles, each period's 10 steps replayed with mj_step from the recorded state and controls
+(with the rollout's cold warm start), and the largest d.nefc and d.ncon over all steps. Writes
+OUTDIR/njmax-<size>.json.
 """
 import json
 import sys
@@ -19,7 +20,7 @@ import mujoco
 import numpy as np
 
 from mjx_gripper.config import load_config
-from mjx_gripper.mujoco_c import MujocoRollout
+from mjx_gripper.mujoco_c import MujocoRollout, restore_period
 from mjx_gripper.reference import load_reference_hands, reference_worlds
 
 
@@ -35,14 +36,12 @@ def study(shape: str, size: str, n_random: int) -> dict:
         models = [roll.hand_model(active[i], length[i], height[i], scale[i]) for i in range(n)]
         record = []
         roll.simulate(models, roll.idx, active, np.full(n, a), offset, scale, record=record)
-        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         nefc = np.zeros(n, int)
         ncon = np.zeros(n, int)
         for i, m in enumerate(models):
             d = mujoco.MjData(m)
-            for state, ctrl in record:
-                mujoco.mj_setState(m, d, state[i], spec)
-                d.ctrl[:] = ctrl[i]
+            for k in range(len(record)):
+                restore_period(m, d, record, k, i)
                 for _ in range(cfg.controller.control_substeps):
                     mujoco.mj_step(m, d)
                     nefc[i] = max(nefc[i], d.nefc)
