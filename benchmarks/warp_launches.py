@@ -57,7 +57,7 @@ def census(mw, d) -> tuple[Counter, int, int]:
         saved[(owner, name)] = fn
 
         def counted(*a, **k):
-            if size(tag, a, k) > 0:  # Warp skips empty launches: no graph node
+            if call_size(tag, a, k) > 0:  # Warp skips empty launches: no graph node
                 counts[(stage(), tag)] += 1
             else:
                 empty[0] += 1
@@ -86,7 +86,7 @@ def census(mw, d) -> tuple[Counter, int, int]:
     return counts, iters[0], empty[0]
 
 
-def size(tag: str, a: tuple, k: dict) -> int:
+def call_size(tag: str, a: tuple, k: dict) -> int:
     """Threads (kernels) or elements (copies, memsets) of one wrapped call."""
     if tag == "kernel":
         dim = k["dim"] if "dim" in k else a[1]

@@ -25,6 +25,7 @@ The rollout itself (script, fitness, touch sensors on top) is `make bench --back
 Prints a table and writes OUTDIR/warp-profile-<shape>-<size>.json.
 """
 import copy
+import ctypes
 import json
 import sys
 import time
@@ -87,7 +88,6 @@ def graph_nodes(graph) -> int | None:
     """Top-level nodes of a captured CUDA graph (cuGraphGetNodes; a conditional node, which holds
     the solver loop, counts as one). None where the driver call is unavailable."""
     try:
-        import ctypes
         n = ctypes.c_size_t(0)
         rc = ctypes.CDLL("libcuda.so.1").cuGraphGetNodes(
             ctypes.c_void_p(getattr(graph.graph, "value", graph.graph)), None, ctypes.byref(n))
