@@ -67,13 +67,15 @@ SWEEP_SIZES ?= medium
 SEEDS ?= 2
 SWEEP ?= runs/sweep
 SWEEP_ARGS ?=
+# evolve the sweep in WORKERS processes, one per GPU of a multi-GPU machine
+WORKERS ?= 1
 
 robustness: $(VENV)/.installed
 	$(VENV)/bin/mjx-gripper robustness --run $(RUN) --trials $(TRIALS) $(ARGS)
 
 sweep: $(VENV)/.installed
 	$(VENV)/bin/mjx-gripper sweep --objects $(SWEEP_OBJECTS) --sizes $(SWEEP_SIZES) \
-		--seeds $(SEEDS) --backend $(BACKEND) --out $(SWEEP) $(SWEEP_ARGS)
+		--seeds $(SEEDS) --backend $(BACKEND) --out $(SWEEP) --workers $(WORKERS) $(SWEEP_ARGS)
 
 report: $(VENV)/.installed
 	$(VENV)/bin/mjx-gripper report --sweep $(SWEEP)

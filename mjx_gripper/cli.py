@@ -301,6 +301,10 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
                         "trials (default 0: no)")
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
                    help=f"sweep directory (default {DEFAULT_OUT})")
+    p.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="evolve in N processes, one per visible NVIDIA GPU "
+                        "(CUDA_VISIBLE_DEVICES), the runs balanced by worlds (default 1: this "
+                        "process)")
 
 
 @command("sweep", "evolve every object x size x seed into one sweep directory, then report",
@@ -318,6 +322,8 @@ def sweep_command(args: argparse.Namespace) -> int:
     try:
         overrides.update(parse_sets(args.sets))
         seeds = seed_list(args.seeds)
+        if args.workers < 1:
+            raise UsageError(f"--workers {args.workers}: must be >= 1")
         sweep_configs(args.objects, args.sizes, seeds, overrides, Path(args.out), args.backend,
                       args.config)  # validates every run's config before jax loads
     except (ConfigError, UsageError, ValueError) as e:
@@ -329,7 +335,8 @@ def sweep_command(args: argparse.Namespace) -> int:
         from mjx_gripper.sweep import SweepError, run_sweep
     try:
         result = run_sweep(args.objects, args.sizes, seeds, overrides, args.out, args.backend,
-                           args.config, robustness_trials=args.robustness, progress=say)
+                           args.config, robustness_trials=args.robustness, progress=say,
+                           workers=args.workers)
     except (SweepError, RunDirError) as e:
         return fail(prog, str(e))
     except KeyboardInterrupt:

@@ -12,11 +12,24 @@ is an error rather than being overwritten.
 
 The default grid is small (the medium sphere and capsule, 2 seeds, `DEFAULT_BUDGET`: minutes on a
 2-core CPU); `THESIS_GRID` with `THESIS_BUDGET` is the thesis's experiment (a GPU's work).
+
+`run_sweep(workers=N)` splits the runs over N processes (`sweep_worker.py`), one per visible
+NVIDIA GPU (`CUDA_VISIBLE_DEVICES`), for a machine with several: `partition` balances them by
+worlds (hands x samples), splitting a large group by seeds. A run's result does not depend on
+which runs it is batched with (tests/test_evolve_batch.py), so the sweep's runs are the same
+whatever N is.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
+import os
+import queue
+import shutil
+import subprocess
+import sys
+import threading
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -99,12 +112,104 @@ def run_status(run_dir: Path, cfg: Config) -> str:
     return "partial"
 
 
+def group_key(cfg: Config) -> tuple:
+    """Runs with the same key share a compiled rollout and evolve together (evolve.run_many):
+    one shape; the cylinder also one size (its sizes are separate models)."""
+    o = cfg.object
+    return (o.shape, o.size if o.shape == "cylinder" else None)
+
+
+def run_worlds(cfg: Config) -> int:
+    """Worlds one generation of the run simulates: hands x training samples."""
+    from .samples import training_samples
+
+    return cfg.ga.population_size * training_samples(cfg).num_samples
+
+
+def partition(cfgs: Sequence[Config], workers: int) -> list[list[Config]]:
+    """Splits runs over at most `workers` processes, balanced by worlds.
+
+    Each group (group_key) is cut into round(group worlds / (all worlds / workers)) pieces of
+    consecutive runs (at least one, at most one run each), so a piece stays one batched
+    evaluation; pieces go largest first to the least loaded worker. Every worker's runs keep
+    the grid's order. Empty workers are dropped.
+    """
+    if workers < 1:
+        raise ValueError(f"workers = {workers}: must be >= 1")
+    groups: dict[tuple, list[Config]] = {}
+    for cfg in cfgs:
+        groups.setdefault(group_key(cfg), []).append(cfg)
+    target = sum(run_worlds(c) for c in cfgs) / workers
+    pieces: list[list[Config]] = []
+    for runs in groups.values():
+        n = min(len(runs), max(1, round(sum(run_worlds(c) for c in runs) / target)))
+        bounds = [round(i * len(runs) / n) for i in range(n + 1)]
+        pieces += [runs[a:b] for a, b in zip(bounds, bounds[1:], strict=False)]
+    loads = [0] * workers
+    assigned: list[list[Config]] = [[] for _ in range(workers)]
+    for piece in sorted(pieces, key=lambda p: -sum(run_worlds(c) for c in p)):
+        i = loads.index(min(loads))
+        assigned[i] += piece
+        loads[i] += sum(run_worlds(c) for c in piece)
+    order = {id(c): k for k, c in enumerate(cfgs)}
+    return [sorted(a, key=lambda c: order[id(c)]) for a in assigned if a]
+
+
+def visible_gpus() -> list[str]:
+    """NVIDIA GPUs a worker may be given, without importing jax (which would take one):
+    CUDA_VISIBLE_DEVICES when set, else `nvidia-smi -L`'s indices, else none."""
+    env = os.environ.get("CUDA_VISIBLE_DEVICES")
+    if env is not None:
+        return [d.strip() for d in env.split(",") if d.strip() and d.strip() != "-1"]
+    if shutil.which("nvidia-smi") is None:
+        return []
+    try:
+        out = subprocess.run(["nvidia-smi", "-L"], capture_output=True, text=True, timeout=30,
+                             check=True).stdout
+    except (OSError, subprocess.SubprocessError):
+        return []
+    return [str(i) for i, line in enumerate(ln for ln in out.splitlines()
+                                            if ln.startswith("GPU "))]
+
+
+def evolve_groups(cfgs: Sequence[Config], evaluators, progress: Callable[[str], None]
+                  ) -> list[SweepRun]:
+    """Evolves every unfinished run of `cfgs`, the runs of one group together (one batched
+    evaluation per generation: on a GPU this fills the device that a single population
+    leaves nearly idle); finished runs are skipped."""
+    from . import evolve
+    from .io.run_dir import default_run_dir
+
+    done: list[SweepRun] = []
+    groups: dict[tuple, list[Config]] = {}
+    for cfg in cfgs:
+        o = cfg.object
+        run_dir = default_run_dir(cfg)
+        if run_status(run_dir, cfg) == "finished":
+            progress(f"[{o.size} {o.shape} seed {cfg.run.seed}] finished already: {run_dir}")
+            done.append(SweepRun(o.shape, o.size, cfg.run.seed, run_dir, "skipped", None))
+            continue
+        groups.setdefault(group_key(cfg), []).append(cfg)
+    for group in groups.values():
+        statuses = [run_status(default_run_dir(c), c) for c in group]
+        progress(f"evolving {len(group)} run(s) of {group[0].object.shape} together: "
+                 + ", ".join(f"{c.object.size} seed {c.run.seed} ({st})"
+                             for c, st in zip(group, statuses, strict=True)))
+        results = evolve.run_many(group, resume=True, progress=progress,
+                                  evaluator=evaluators.get(group[0]))
+        for c, st, (state, run_dir) in zip(group, statuses, results, strict=True):
+            done.append(SweepRun(c.object.shape, c.object.size, c.run.seed, run_dir,
+                                 "resumed" if st == "partial" else "new",
+                                 float(state.best_fitness)))
+    return done
+
+
 def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = DEFAULT_SIZES,
               seeds: int | Iterable[int] = DEFAULT_SEEDS,
               overrides: dict[str, Any] | None = None, out_dir: str | Path = DEFAULT_OUT,
               backend: str | None = None, config: str | Path | None = None,
               robustness_trials: int = 0, report: bool = True,
-              progress: Callable[[str], None] = print) -> SweepResult:
+              progress: Callable[[str], None] = print, workers: int = 1) -> SweepResult:
     """Evolves every (object, size, seed) into out_dir, then writes the report.
 
     Args:
@@ -117,8 +222,9 @@ def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = D
       robustness_trials: if > 0, run the five robustness scenarios on every run's best hand
         with this many trials (scenarios.run_robustness), before the report.
       progress: called with progress lines (evolution lines are prefixed with the run).
+      workers: evolve in this many processes (run_workers), one per visible GPU; 1 = here.
+        Robustness and the report run here afterwards.
     """
-    from . import evolve
     from .report import write_report
     from .scenarios import Evaluators, run_robustness
 
@@ -126,40 +232,20 @@ def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = D
         bad = [v for v in values if v not in allowed]
         if bad or not values:
             raise ValueError(f"{name} = {list(values)}: expected some of {', '.join(allowed)}")
+    if workers < 1:
+        raise ValueError(f"workers = {workers}: must be >= 1")
     out_dir = Path(out_dir)
     seeds = seed_list(seeds)
-    cfgs = sweep_configs(objects, sizes, seeds, DEFAULT_BUDGET if overrides is None
-                         else overrides, out_dir, backend, config)
-    done: list[SweepRun] = []
+    overrides = DEFAULT_BUDGET if overrides is None else overrides
+    cfgs = sweep_configs(objects, sizes, seeds, overrides, out_dir, backend, config)
+    for cfg in cfgs:  # a run dir holding other settings stops the sweep before any work
+        run_status(_run_dir(cfg), cfg)
+    if workers > 1:
+        done = run_workers(cfgs, overrides, out_dir, backend, config, workers, progress)
     evaluators = Evaluators(backend)
     try:
-        from .io.run_dir import default_run_dir
-
-        # Runs that share a compiled rollout (one shape; the cylinder also one size) evolve
-        # together, one batched evaluation per generation (evolve.run_many): on a GPU this
-        # fills the device that a single population leaves nearly idle.
-        groups: dict[tuple, list[Config]] = {}
-        for cfg in cfgs:
-            o = cfg.object
-            run_dir = default_run_dir(cfg)
-            status = run_status(run_dir, cfg)
-            if status == "finished":
-                progress(f"[{o.size} {o.shape} seed {cfg.run.seed}] finished already: {run_dir}")
-                done.append(SweepRun(o.shape, o.size, cfg.run.seed, run_dir, "skipped", None))
-                continue
-            key = (o.shape, o.size if o.shape == "cylinder" else None)
-            groups.setdefault(key, []).append(cfg)
-        for group in groups.values():
-            statuses = [run_status(default_run_dir(c), c) for c in group]
-            progress(f"evolving {len(group)} run(s) of {group[0].object.shape} together: "
-                     + ", ".join(f"{c.object.size} seed {c.run.seed} ({st})"
-                                 for c, st in zip(group, statuses, strict=True)))
-            results = evolve.run_many(group, resume=True, progress=progress,
-                                      evaluator=evaluators.get(group[0]))
-            for c, st, (state, run_dir) in zip(group, statuses, results, strict=True):
-                done.append(SweepRun(c.object.shape, c.object.size, c.run.seed, run_dir,
-                                     "resumed" if st == "partial" else "new",
-                                     float(state.best_fitness)))
+        if workers == 1:
+            done = evolve_groups(cfgs, evaluators, progress)
         if robustness_trials > 0:
             for r in done:
                 progress(f"[{r.size} {r.shape} seed {r.seed}] robustness, "
@@ -170,6 +256,105 @@ def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = D
     finally:
         evaluators.close()
     return SweepResult(out_dir, done, path)
+
+
+def _run_dir(cfg: Config) -> Path:
+    from .io.run_dir import default_run_dir
+
+    return default_run_dir(cfg)
+
+
+def run_workers(cfgs: Sequence[Config], overrides: dict[str, Any], out_dir: Path,
+                backend: str | None, config: str | Path | None, workers: int,
+                progress: Callable[[str], None]) -> list[SweepRun]:
+    """Evolves `cfgs` in `workers` processes (python -m mjx_gripper.sweep_worker PLAN.json).
+
+    Worker i sees GPU i (CUDA_VISIBLE_DEVICES, round-robin when workers outnumber GPUs; JAX's
+    preallocation is then shared out). Without a GPU the workers share the CPU's cores
+    (MuJoCo C threads split between them). Their progress lines pass through as they come.
+    SweepError if a worker fails (the others finish; rerunning the sweep resumes).
+    """
+    statuses = {id(c): run_status(_run_dir(c), c) for c in cfgs}
+    todo = [c for c in cfgs if statuses[id(c)] != "finished"]
+    done = [SweepRun(c.object.shape, c.object.size, c.run.seed, _run_dir(c), "skipped", None)
+            for c in cfgs if statuses[id(c)] == "finished"]
+    plans = partition(todo, workers) if todo else []
+    gpus = [] if cfgs[0].run.backend == "mujoco" else visible_gpus()
+    per_gpu = -(-len(plans) // len(gpus)) if gpus else 0
+    if plans and not gpus:
+        progress(f"{len(plans)} workers share this machine's {os.cpu_count()} CPU cores "
+                 "(no NVIDIA GPU visible, or backend mujoco)")
+    plan_dir = out_dir / "workers"
+    plan_dir.mkdir(parents=True, exist_ok=True)
+    procs, tails = [], []
+    lines: queue.Queue = queue.Queue()
+    base = {**overrides, "run.out_dir": str(out_dir)}
+    if backend is not None:
+        base["run.backend"] = backend
+    for i, plan in enumerate(plans):
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        extra = {}
+        if gpus:
+            env["CUDA_VISIBLE_DEVICES"] = gpus[i % len(gpus)]
+            if per_gpu > 1 and "XLA_PYTHON_CLIENT_MEM_FRACTION" not in os.environ:
+                env["XLA_PYTHON_CLIENT_MEM_FRACTION"] = f"{0.9 / per_gpu:.2f}"
+        elif "run.num_threads" not in overrides:
+            extra["run.num_threads"] = max(1, (os.cpu_count() or 1) // len(plans))
+        runs = [{**base, **extra, "object.shape": c.object.shape, "object.size": c.object.size,
+                 "run.seed": c.run.seed} for c in plan]
+        path = plan_dir / f"worker-{i}.json"
+        path.write_text(json.dumps({"config": None if config is None else str(config),
+                                    "runs": runs}, indent=1))
+        where = f"GPU {env['CUDA_VISIBLE_DEVICES']}" if gpus else "CPU"
+        worlds = sum(run_worlds(c) for c in plan)
+        progress(f"worker {i} ({where}): {len(plan)} run(s), {worlds} worlds: "
+                 + ", ".join(f"{c.object.size} {c.object.shape} seed {c.run.seed}"
+                             for c in plan))
+        proc = subprocess.Popen([sys.executable, "-m", "mjx_gripper.sweep_worker", str(path)],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                bufsize=1, env=env)
+        procs.append(proc)
+        tails.append([])
+        threading.Thread(target=_pump, args=(i, proc, lines), daemon=True).start()
+    try:
+        open_streams = len(procs)
+        while open_streams:
+            i, line = lines.get()
+            if line is None:
+                open_streams -= 1
+                continue
+            tails[i] = (tails[i] + [line])[-15:]
+            progress(line)
+        codes = [p.wait() for p in procs]
+    except BaseException:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            p.wait()
+        raise
+    failed = [i for i, code in enumerate(codes) if code != 0]
+    if failed:
+        i = failed[0]
+        raise SweepError(f"worker {i} of {len(procs)} exited with status {codes[i]} "
+                         f"({plan_dir / f'worker-{i}.json'}); its last lines:\n"
+                         + "\n".join(tails[i]) + "\nthe same command resumes the sweep")
+    for c in todo:
+        rd = _run_dir(c)
+        best = json.loads((rd / "best_genome.json").read_text())
+        done.append(SweepRun(c.object.shape, c.object.size, c.run.seed, rd,
+                             "resumed" if statuses[id(c)] == "partial" else "new",
+                             float(best["fitness"])))
+    order = {(c.object.shape, c.object.size, c.run.seed): k for k, c in enumerate(cfgs)}
+    return sorted(done, key=lambda r: order[(r.shape, r.size, r.seed)])
+
+
+def _pump(i: int, proc: subprocess.Popen, lines: queue.Queue) -> None:
+    """Forwards a worker's output lines to the queue, then None when it closes."""
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        lines.put((i, line.rstrip("\n")))
+    lines.put((i, None))
 
 
 def aggregate(out_dir: str | Path, backend: str | None = None,

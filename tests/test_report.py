@@ -3,11 +3,20 @@
 import numpy as np
 import pytest
 
-from mjx_gripper.config import load_config
+from mjx_gripper.config import SHAPES, SIZES, load_config
 from mjx_gripper.fitness import CLASS_NAMES
 from mjx_gripper.judging import categorize
 from mjx_gripper.scenarios import read_csv
-from mjx_gripper.sweep import SweepError, aggregate, run_sweep, seed_list
+from mjx_gripper.sweep import (
+    SweepError,
+    aggregate,
+    group_key,
+    partition,
+    run_sweep,
+    run_worlds,
+    seed_list,
+    sweep_configs,
+)
 
 BUDGET = {"ga.population_size": 10, "ga.elite_fraction": 0.2, "ga.num_generations": 2,
           "world.num_steps": 400}
@@ -17,12 +26,16 @@ FIGURES = ("fitness_curves.png", "success_breakdown.png", "blocks_by_size.png",
 
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):
-    """2 seeds x the medium sphere, evolved, judged, reported."""
+    """2 seeds x the medium sphere, evolved, judged, reported; the progress lines; and each
+    run's best_genome.json and metrics.csv as first written (a later test extends seed 1)."""
     out = tmp_path_factory.mktemp("sweep")
     lines = []
     result = run_sweep(objects=["sphere"], sizes=["medium"], seeds=2, overrides=BUDGET,
                        out_dir=out, backend="mujoco", progress=lines.append)
-    return result, lines
+    files = {(r.seed, name): read_csv(r.run_dir / name) if name.endswith(".csv")
+             else (r.run_dir / name).read_text()
+             for r in result.runs for name in ("best_genome.json", "metrics.csv")}
+    return result, lines, files
 
 
 def is_png(path):
@@ -31,7 +44,7 @@ def is_png(path):
 
 
 def test_sweep_evolves_each_seed_into_its_run_dir(sweep):
-    result, lines = sweep
+    result, lines, _ = sweep
     assert [(r.shape, r.size, r.seed, r.status) for r in result.runs] == [
         ("sphere", "medium", 0, "new"), ("sphere", "medium", 1, "new")]
     for r in result.runs:
@@ -42,7 +55,7 @@ def test_sweep_evolves_each_seed_into_its_run_dir(sweep):
 
 
 def test_report_has_figures_tables_and_thesis_numbers(sweep):
-    result, _ = sweep
+    result, _, _ = sweep
     out = result.out_dir
     assert result.report == out / "report.md"
     for name in FIGURES:
@@ -66,7 +79,7 @@ def test_report_has_figures_tables_and_thesis_numbers(sweep):
 
 
 def test_rerun_skips_finished_runs_and_resumes_for_more_generations(sweep, tmp_path):
-    result, _ = sweep
+    result, _, _ = sweep
     again = run_sweep(objects=["sphere"], sizes=["medium"], seeds=2, overrides=BUDGET,
                       out_dir=result.out_dir, backend="mujoco", report=False,
                       progress=lambda _: None)
@@ -125,3 +138,47 @@ def test_cli_sweep_and_report(tmp_path, capsys):
     assert main(["report", "--sweep", str(tmp_path / "nope")]) == 2
     cfg = load_config(out / "sphere-medium" / "seed-0" / "config.toml")
     assert cfg.world.num_steps == 400 and cfg.ga.population_size == 10
+
+
+def test_partition_covers_every_run_once_balanced_by_worlds(tmp_path):
+    cfgs = sweep_configs(SHAPES, SIZES, list(range(10)), {}, tmp_path, None)  # thesis grid
+    assert sum(run_worlds(c) for c in cfgs) == 39_000  # 3 shapes x 12,000 + the sphere's 3,000
+    assert partition(cfgs, 1) == [cfgs]
+    for workers in (2, 4, 8, 16):
+        parts = partition(cfgs, workers)
+        assert len(parts) == workers
+        flat = [c for p in parts for c in p]
+        assert sorted(map(id, flat)) == sorted(map(id, cfgs))  # each run exactly once
+        for p in parts:  # the grid's order within a worker
+            assert [cfgs.index(c) for c in p] == sorted(cfgs.index(c) for c in p)
+    loads = [sum(run_worlds(c) for c in p) for p in partition(cfgs, 8)]
+    assert max(loads) == 6_000 and min(loads) == 3_000
+    assert all(len({group_key(c) for c in p}) == 1 for p in partition(cfgs, 8))
+    with pytest.raises(ValueError, match="workers"):
+        partition(cfgs, 0)
+
+
+def test_sweep_in_two_worker_processes_equals_one_process(sweep, tmp_path):
+    """Each of the 2 sphere seeds evolves in its own process (python -m
+    mjx_gripper.sweep_worker): the same run files as the one-process fixture."""
+    result, _, files = sweep
+    lines = []
+    two = run_sweep(objects=["sphere"], sizes=["medium"], seeds=2, overrides=BUDGET,
+                    out_dir=tmp_path, backend="mujoco", report=False, progress=lines.append,
+                    workers=2)
+    assert any(line.startswith("worker 1 (CPU): 1 run(s), 10 worlds: medium sphere seed 1")
+               for line in lines)
+    assert any(line.startswith("[medium sphere seed 1] gen 1/2") for line in lines)
+    assert [(r.seed, r.status) for r in two.runs] == [(0, "new"), (1, "new")]
+    for one, r in zip(result.runs, two.runs, strict=True):
+        assert r.best_fitness == one.best_fitness
+        assert (r.run_dir / "best_genome.json").read_text() == files[r.seed, "best_genome.json"]
+        rows = read_csv(r.run_dir / "metrics.csv")
+        assert len(rows) == 2
+        for a, b in zip(rows, files[r.seed, "metrics.csv"], strict=True):
+            assert {k: v for k, v in a.items() if k != "seconds"} == {
+                k: v for k, v in b.items() if k != "seconds"}
+    again = run_sweep(objects=["sphere"], sizes=["medium"], seeds=2, overrides=BUDGET,
+                      out_dir=tmp_path, backend="mujoco", report=False,
+                      progress=lambda _: None, workers=2)
+    assert [r.status for r in again.runs] == ["skipped", "skipped"]
