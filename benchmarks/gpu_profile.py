@@ -10,10 +10,15 @@ per step on those W states, median of 3 timed scans of 50 steps each after a war
   collision     kinematics + mjx.collision (the contact slots only)
   no_contact    mjx.step with contacts disabled (what the dynamics cost without them)
   solver_1      mjx.step with 1 solver and 1 line-search iteration (the rest is solver)
+  solver_I_L    mjx.step with I solver and L line-search iterations, for each I/L in the
+                environment's SOLVER (e.g. SOLVER=50/10,50/20,1/50; default none)
+PARTS (default step,forward,collision,no_contact,solver_1) picks among the first five. (MJX's
+JAX solver does not write `solver_niter` back to Data, so Newton iterations are not read.)
 Prints a table and writes OUTDIR/profile-<shape>-<W>.json.
 """
 import copy
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -31,6 +36,7 @@ from mjx_gripper.rollout import contact_slots, initial_qpos
 from mjx_gripper.scene import build_model
 
 out = Path(sys.argv[1])
+out.mkdir(parents=True, exist_ok=True)
 w = int(sys.argv[2])
 shape = sys.argv[3] if len(sys.argv) > 3 else "capsule"
 size = sys.argv[4] if len(sys.argv) > 4 else "large"
@@ -90,18 +96,29 @@ def collision(mo, dd):
 res = {"device": jax.devices()[0].device_kind, "shape": shape, "size": size, "worlds": w,
        "contact_slots": contact_slots(mjx.put_model(m)),
        "setup_300_steps_s": setup_s}
-res["step"] = timed(mjx.step, models)
-res["forward"] = timed(mjx.forward, models)
-res["collision"] = timed(collision, models)
-m_nc = copy.copy(m)  # build_model is cached: change a copy
-m_nc.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
-res["no_contact"] = timed(mjx.step, *models_for(m_nc))
-m_s1 = copy.copy(m)
-m_s1.opt.iterations, m_s1.opt.ls_iterations = 1, 1
-res["solver_1"] = timed(mjx.step, *models_for(m_s1))
+parts = os.environ.get("PARTS", "step,forward,collision,no_contact,solver_1").split(",")
+if "step" in parts:
+    res["step"] = timed(mjx.step, models)
+if "forward" in parts:
+    res["forward"] = timed(mjx.forward, models)
+if "collision" in parts:
+    res["collision"] = timed(collision, models)
+if "no_contact" in parts:
+    m_nc = copy.copy(m)  # build_model is cached: change a copy
+    m_nc.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    res["no_contact"] = timed(mjx.step, *models_for(m_nc))
+variants = [(1, 1)] if "solver_1" in parts else []
+variants += [tuple(int(x) for x in v.split("/")) for v in os.environ.get("SOLVER", "").split(",")
+             if v]
+for it, ls in variants:
+    m_s = copy.copy(m)
+    m_s.opt.iterations, m_s.opt.ls_iterations = it, ls
+    res["solver_1" if (it, ls) == (1, 1) else f"solver_{it}_{ls}"] = timed(
+        mjx.step, *models_for(m_s))
 print(f"{res['device']}  {shape}/{size}  W={w}  slots/world={res['contact_slots']}")
-for k in ("step", "forward", "collision", "no_contact", "solver_1"):
-    r = res[k]
+for k, r in res.items():
+    if not isinstance(r, dict):
+        continue
     print(f"  {k:11s} {r['ms_per_step']:8.2f} ms/step  "
           f"{w / r['ms_per_step'] * 1e3:12.0f} env-steps/s  "
           f"(compile+first {r['compile_and_first_s']:.0f} s)")
