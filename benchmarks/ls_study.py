@@ -9,9 +9,12 @@ step cheaper. This runs, per shape, on the JAX backend (the full 4000 steps):
 for the default (50) and each LS given, and prints per variant: reference mismatches, unstable
 worlds, hold rate, class agreement with the default, final-height difference, and wall time.
 Usage: python benchmarks/ls_study.py OUTDIR [N_RANDOM=4] [LS ...=10]
-Writes OUTDIR/ls-study-<platform>.json.
+(LS 50 alone: only the default.) Environment: BACKEND (default mjx; warp checks MuJoCo Warp's
+reference outcomes the same way), SHAPES (default sphere,capsule,box,cylinder).
+Writes OUTDIR/ls-study-<backend>-<platform>.json.
 """
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -29,8 +32,9 @@ from mjx_gripper.scene import palm_gap, size_scale
 out = Path(sys.argv[1])
 out.mkdir(parents=True, exist_ok=True)
 n_random = int(sys.argv[2]) if len(sys.argv) > 2 else 4
-variants = [50] + ([int(x) for x in sys.argv[3:]] or [10])
-SHAPES = ("sphere", "capsule", "box", "cylinder")
+variants = list(dict.fromkeys([50] + ([int(x) for x in sys.argv[3:]] or [10])))
+SHAPES = os.environ.get("SHAPES", "sphere,capsule,box,cylinder").split(",")
+BACKEND = os.environ.get("BACKEND", "mjx")
 
 
 def worlds(shape):
@@ -59,7 +63,8 @@ def worlds(shape):
     return arrays, expect, cfg
 
 
-results = {"device": jax.devices()[0].device_kind, "n_random": n_random, "shapes": {}}
+results = {"device": jax.devices()[0].device_kind, "backend": BACKEND, "n_random": n_random,
+           "shapes": {}}
 for shape in SHAPES:
     args, expect, cfg0 = worlds(shape)
     base = None
@@ -67,7 +72,7 @@ for shape in SHAPES:
     for ls in variants:
         cfg = load_config(overrides={"object.shape": shape, "object.size": "large",
                                      "physics.ls_iterations": ls})
-        ev = Evaluator(cfg, backend="mjx")
+        ev = Evaluator(cfg, backend=BACKEND)
         t0 = time.perf_counter()
         o = ev.worlds(*args[:6], gap=args[6])
         seconds = time.perf_counter() - t0
@@ -87,8 +92,8 @@ for shape in SHAPES:
             row["max_final_height_diff_m"] = float(np.max(np.abs(
                 np.asarray(o.final_height) - base[1])))
         rows[ls] = row
-        print(json.dumps({"shape": shape, "ls_iterations": ls,
+        print(json.dumps({"backend": BACKEND, "shape": shape, "ls_iterations": ls,
                           **{k: v for k, v in row.items() if k != "classes"}}), flush=True)
     results["shapes"][shape] = rows
 platform = jax.devices()[0].platform
-(out / f"ls-study-{platform}.json").write_text(json.dumps(results, indent=1))
+(out / f"ls-study-{BACKEND}-{platform}.json").write_text(json.dumps(results, indent=1))
