@@ -15,9 +15,9 @@ The default grid is small (the medium sphere and capsule, 2 seeds, `DEFAULT_BUDG
 
 `run_sweep(workers=N)` splits the runs over N processes (`sweep_worker.py`), one per visible
 NVIDIA GPU (`CUDA_VISIBLE_DEVICES`), for a machine with several: `partition` balances them by
-worlds (hands x samples), splitting a large group by seeds. A run's result does not depend on
-which runs it is batched with (tests/test_evolve_batch.py), so the sweep's runs are the same
-whatever N is.
+worlds (hands x samples), cutting a large group into pieces of consecutive runs. A run's
+result does not depend on which runs it is batched with (tests/test_evolve_batch.py), so the
+sweep's runs are the same whatever N is (on a backend that is bit-reproducible).
 """
 
 from __future__ import annotations
