@@ -48,3 +48,18 @@ def tiny_evaluator():
     evaluator = Evaluator(load_config(overrides=TINY_OVERRIDES), backend="mujoco")
     yield evaluator
     evaluator.close()
+
+
+# --------------------------------------------------------------- slow tests (pytest --all)
+def pytest_addoption(parser):
+    parser.addoption("--all", action="store_true",
+                     help="also run the tests marked slow (long physics checks)")
+
+
+def pytest_collection_modifyitems(config, items):
+    if config.getoption("--all"):
+        return
+    skip = pytest.mark.skip(reason="slow: run with pytest --all")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)

@@ -58,3 +58,24 @@ def test_mjx_and_mujoco_c_agree_on_reference_outcomes(worlds, mjx_out):
             assert abs(mjx_out.touch_time[i] - c_out.touch_time[i]) < 0.05
     # a held sphere is held at nearly the same height (2 cm, the held threshold)
     assert abs(mjx_out.final_height[0] - c_out.final_height[0]) < 0.02
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="known: MJX's JAX backend ejects the large capsule tilted "
+                                       "45 and 135 deg from this grasp (benchmarks/NOTES.md 13)")
+def test_medium_sphere_holds_the_tilted_large_capsule_mjx():
+    """MuJoCo C (tests/test_physics.py) and MuJoCo Warp hold it at all four angles. Strict
+    xfail: it fails loudly once the JAX backend holds it too. ~90 s on 2 cores."""
+    from mjx_gripper.config import load_config
+    from mjx_gripper.reference import load_reference_hands
+    from mjx_gripper.scene import palm_gap, size_scale
+
+    cfg = load_config(overrides={"object.shape": "capsule", "object.size": "large"})
+    h = load_reference_hands()["medium_sphere"]
+    angles = np.deg2rad(np.array([0, 45, 90, 135], np.float32))
+    k = len(angles)
+    out = Evaluator(cfg, backend="mjx").worlds(
+        np.stack([h.active] * k), np.stack([h.length] * k), np.stack([h.height] * k), angles,
+        np.zeros((k, 2), np.float32), np.full(k, size_scale(cfg), np.float32),
+        gap=np.full(k, palm_gap(cfg), np.float32))
+    assert [CLASS_NAMES[int(c)] for c in classify(out, cfg)] == ["hold"] * 4
