@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from .config import SHAPES, SIZES, Config, load_config
+from .io.run_dir import RunDir, default_run_dir, resume_mismatches
 
 DEFAULT_OBJECTS = ("sphere", "capsule")
 DEFAULT_SIZES = ("medium",)
@@ -95,8 +96,7 @@ def sweep_configs(objects: Sequence[str], sizes: Sequence[str], seeds: Sequence[
 def run_status(run_dir: Path, cfg: Config) -> str:
     """'new', 'partial' or 'finished' for `cfg`'s run in `run_dir`; SweepError if it holds a
     run with other settings."""
-    from .io import checkpoint
-    from .io.run_dir import RunDir, resume_mismatches
+    from .io import checkpoint  # jax: imported on use
 
     rd = RunDir(run_dir)
     info = checkpoint.read_info(rd.checkpoint_dir)
@@ -136,21 +136,26 @@ def partition(cfgs: Sequence[Config], workers: int) -> list[list[Config]]:
     """
     if workers < 1:
         raise ValueError(f"workers = {workers}: must be >= 1")
+    worlds = {id(c): run_worlds(c) for c in cfgs}
+
+    def total(runs: Sequence[Config]) -> int:
+        return sum(worlds[id(c)] for c in runs)
+
     groups: dict[tuple, list[Config]] = {}
     for cfg in cfgs:
         groups.setdefault(group_key(cfg), []).append(cfg)
-    target = sum(run_worlds(c) for c in cfgs) / workers
+    target = total(cfgs) / workers
     pieces: list[list[Config]] = []
     for runs in groups.values():
-        n = min(len(runs), max(1, round(sum(run_worlds(c) for c in runs) / target)))
+        n = min(len(runs), max(1, round(total(runs) / target)))
         bounds = [round(i * len(runs) / n) for i in range(n + 1)]
         pieces += [runs[a:b] for a, b in zip(bounds, bounds[1:], strict=False)]
     loads = [0] * workers
     assigned: list[list[Config]] = [[] for _ in range(workers)]
-    for piece in sorted(pieces, key=lambda p: -sum(run_worlds(c) for c in p)):
+    for piece in sorted(pieces, key=lambda p: -total(p)):
         i = loads.index(min(loads))
         assigned[i] += piece
-        loads[i] += sum(run_worlds(c) for c in piece)
+        loads[i] += total(piece)
     order = {id(c): k for k, c in enumerate(cfgs)}
     return [sorted(a, key=lambda c: order[id(c)]) for a in assigned if a]
 
@@ -178,20 +183,21 @@ def evolve_groups(cfgs: Sequence[Config], evaluators, progress: Callable[[str], 
     evaluation per generation: on a GPU this fills the device that a single population
     leaves nearly idle); finished runs are skipped."""
     from . import evolve
-    from .io.run_dir import default_run_dir
 
     done: list[SweepRun] = []
     groups: dict[tuple, list[Config]] = {}
+    status: dict[int, str] = {}
     for cfg in cfgs:
         o = cfg.object
         run_dir = default_run_dir(cfg)
-        if run_status(run_dir, cfg) == "finished":
+        status[id(cfg)] = run_status(run_dir, cfg)
+        if status[id(cfg)] == "finished":
             progress(f"[{o.size} {o.shape} seed {cfg.run.seed}] finished already: {run_dir}")
             done.append(SweepRun(o.shape, o.size, cfg.run.seed, run_dir, "skipped", None))
             continue
         groups.setdefault(group_key(cfg), []).append(cfg)
     for group in groups.values():
-        statuses = [run_status(default_run_dir(c), c) for c in group]
+        statuses = [status[id(c)] for c in group]
         progress(f"evolving {len(group)} run(s) of {group[0].object.shape} together: "
                  + ", ".join(f"{c.object.size} seed {c.run.seed} ({st})"
                              for c, st in zip(group, statuses, strict=True)))
@@ -238,10 +244,11 @@ def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = D
     seeds = seed_list(seeds)
     overrides = DEFAULT_BUDGET if overrides is None else overrides
     cfgs = sweep_configs(objects, sizes, seeds, overrides, out_dir, backend, config)
-    for cfg in cfgs:  # a run dir holding other settings stops the sweep before any work
-        run_status(_run_dir(cfg), cfg)
+    # a run dir holding other settings stops the sweep here, before any work
+    statuses = [run_status(default_run_dir(c), c) for c in cfgs]
     if workers > 1:
-        done = run_workers(cfgs, overrides, out_dir, backend, config, workers, progress)
+        done = run_workers(cfgs, statuses, overrides, out_dir, backend, config, workers,
+                           progress)
     evaluators = Evaluators(backend)
     try:
         if workers == 1:
@@ -258,26 +265,21 @@ def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = D
     return SweepResult(out_dir, done, path)
 
 
-def _run_dir(cfg: Config) -> Path:
-    from .io.run_dir import default_run_dir
-
-    return default_run_dir(cfg)
-
-
-def run_workers(cfgs: Sequence[Config], overrides: dict[str, Any], out_dir: Path,
-                backend: str | None, config: str | Path | None, workers: int,
+def run_workers(cfgs: Sequence[Config], statuses: Sequence[str], overrides: dict[str, Any],
+                out_dir: Path, backend: str | None, config: str | Path | None, workers: int,
                 progress: Callable[[str], None]) -> list[SweepRun]:
-    """Evolves `cfgs` in `workers` processes (python -m mjx_gripper.sweep_worker PLAN.json).
+    """Evolves `cfgs` (with their run_status) in `workers` processes (python -m
+    mjx_gripper.sweep_worker PLAN.json).
 
     Worker i sees GPU i (CUDA_VISIBLE_DEVICES, round-robin when workers outnumber GPUs; JAX's
     preallocation is then shared out). Without a GPU the workers share the CPU's cores
     (MuJoCo C threads split between them). Their progress lines pass through as they come.
     SweepError if a worker fails (the others finish; rerunning the sweep resumes).
     """
-    statuses = {id(c): run_status(_run_dir(c), c) for c in cfgs}
-    todo = [c for c in cfgs if statuses[id(c)] != "finished"]
-    done = [SweepRun(c.object.shape, c.object.size, c.run.seed, _run_dir(c), "skipped", None)
-            for c in cfgs if statuses[id(c)] == "finished"]
+    status = {id(c): st for c, st in zip(cfgs, statuses, strict=True)}
+    todo = [c for c in cfgs if status[id(c)] != "finished"]
+    done = [SweepRun(c.object.shape, c.object.size, c.run.seed, default_run_dir(c), "skipped",
+                     None) for c in cfgs if status[id(c)] == "finished"]
     plans = partition(todo, workers) if todo else []
     gpus = [] if cfgs[0].run.backend == "mujoco" else visible_gpus()
     per_gpu = -(-len(plans) // len(gpus)) if gpus else 0
@@ -340,10 +342,10 @@ def run_workers(cfgs: Sequence[Config], overrides: dict[str, Any], out_dir: Path
                          f"({plan_dir / f'worker-{i}.json'}); its last lines:\n"
                          + "\n".join(tails[i]) + "\nthe same command resumes the sweep")
     for c in todo:
-        rd = _run_dir(c)
+        rd = default_run_dir(c)
         best = json.loads((rd / "best_genome.json").read_text())
         done.append(SweepRun(c.object.shape, c.object.size, c.run.seed, rd,
-                             "resumed" if statuses[id(c)] == "partial" else "new",
+                             "resumed" if status[id(c)] == "partial" else "new",
                              float(best["fitness"])))
     order = {(c.object.shape, c.object.size, c.run.seed): k for k, c in enumerate(cfgs)}
     return sorted(done, key=lambda r: order[(r.shape, r.size, r.seed)])
