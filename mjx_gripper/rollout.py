@@ -158,7 +158,7 @@ def _fit_rows(a, n: int, like):
 
 
 def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarray,
-                 warp: WarpModel | None = None):
+                 warp: WarpModel | None = None, unroll: int = 1):
     """Returns rollout(active, length, height, angle, offset, scale, gap[, d_init]) -> Outcome
     on W worlds (with `warp`, d_init = `warp_data(warp, W)` is required).
 
@@ -166,6 +166,9 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
     float32[W, 5, 3] m; angle float32[W] rad; offset float32[W, 2] m; scale float32[W] (object
     size relative to the compiled one); gap float32[W] m (palm underside above the object's top
     at the start: scene.palm_gap of the config a world belongs to).
+
+    `unroll`: physics steps per iteration of the inner loop over a control period's steps
+    (`lax.scan`'s unroll; benchmarks/NOTES.md section 14).
     """
     c, w, f = cfg.controller, cfg.world, cfg.fitness
     n_sub = c.control_substeps
@@ -260,7 +263,7 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
                 max_h=jnp.where(appear, pose[2], carry.max_h),
             )
             if not fused:
-                carry, _ = jax.lax.scan(substep, carry, None, length=n_sub)
+                carry, _ = jax.lax.scan(substep, carry, None, length=n_sub, unroll=unroll)
                 return carry, None
             # MuJoCo Warp, the period's n_sub steps in one call (warp_period.py): the fitness
             # state goes in and out through the scratch activations
