@@ -6,8 +6,8 @@ A batched GPU solver (MuJoCo Warp, MJX) iterates until the batch's slowest world
 batch step costs about max-over-worlds iterations while MuJoCo C pays each world's own. This
 replays `bench_worlds` hands (the bench's random hands) through the script with MuJoCo C, steps
 every control period's substeps in Python to read `solver_niter`, and reports the per-step mean
-and max over the batch, and how often the max hits the cap. MuJoCo C's counts stand in for
-Warp's (float64, the same Newton solver); they are not Warp's own.
+and max over the batch (also per 100 steps), and how often the max hits the cap. MuJoCo C's
+counts stand in for Warp's (float64, the same Newton solver); they are not Warp's own.
 """
 import json
 import sys
@@ -52,6 +52,10 @@ result = {
     "held": int((outcome.final_height > 0.05).sum()),
     "seconds": time.perf_counter() - t0,
 }
+# per 100 steps: the batch max and the mean, to set beside a GPU trace's per-step gaps
+# (benchmarks/rollout_trace.py per_step, NOTES section 14)
+result["by_100_steps"] = [[int(a), float(peak[a:a + 100].mean()), float(mean[a:a + 100].mean())]
+                          for a in range(0, len(peak), 100)]
 for cut in (10, 20):
     result[f"world_steps_over_{cut}"] = float((niter > cut).mean())
 print(json.dumps(result, indent=1))
