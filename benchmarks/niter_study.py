@@ -56,6 +56,9 @@ result = {
 # (benchmarks/rollout_trace.py per_step, NOTES section 14)
 result["by_100_steps"] = [[int(a), float(peak[a:a + 100].mean()), float(mean[a:a + 100].mean())]
                           for a in range(0, len(peak), 100)]
+# what a lower cap would take off the batch's step: mean over steps of max(batch max - cap, 0)
+result["batch_max_iterations_above"] = {str(c): float(np.maximum(peak - c, 0).mean())
+                                        for c in (5, 8, 10, 15, 20)}
 for cut in (10, 20):
     result[f"world_steps_over_{cut}"] = float((niter > cut).mean())
 print(json.dumps(result, indent=1))
