@@ -61,8 +61,9 @@ def test_mjx_and_mujoco_c_agree_on_reference_outcomes(worlds, mjx_out):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known: MJX's JAX backend ejects the large capsule tilted "
-                                       "45 and 135 deg from this grasp (benchmarks/NOTES.md 13)")
+@pytest.mark.xfail(strict=True, reason="known: MJX's JAX backend ejects the large capsule "
+                                       "tilted 45 and 135 deg from this grasp "
+                                       "(benchmarks/NOTES.md 13, 15)")
 def test_medium_sphere_holds_the_tilted_large_capsule_mjx():
     """MuJoCo C (tests/test_physics.py) and MuJoCo Warp hold it at all four angles. Strict
     xfail: it fails loudly once the JAX backend holds it too. ~90 s on 2 cores."""
