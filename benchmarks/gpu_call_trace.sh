@@ -6,7 +6,7 @@
 # this call carries .sp4), unpacked into /tmp/site; or, after gpu_call_a.sh has installed the
 # wheels, warp-lang from warp_payload.sh's two parts (.wp2/part2 carried now or copied to /tmp/wp
 # by the call before).
-# Variants (VARIANTS picks and orders them; default "base unroll10 nocb fused"):
+# Variants (VARIANTS picks and orders them; default "base unroll10 nocb fused"; empty: none):
 #   base      the rollout as it is, plus (BASE_MODES, default rollout,bare) the bare mjx.step
 #             scan; its HLO and 400-world raw trace kept unless KEEP_BASE=0
 #   unroll10  the inner loop over a control period's 10 steps unrolled (UNROLL=10)
@@ -18,6 +18,9 @@
 #   syncg     sync and gmin1 together
 # Then for each RUNSxGENERATIONS:TOLERANCE in EVOLVE (e.g. "1x6:1e-6 1x6:1e-8"),
 # benchmarks/gpu_evolve.py on the large capsule with Warp at that tolerance.
+# Then for each W in SWEEP (e.g. "1 3"), `mjx-gripper sweep` of the capsule's grid share
+# (3 sizes x SWEEP_SEEDS=10 seeds, 100 x 4 x 4000 steps, SWEEP_GENS=3 generations) with W
+# workers on this one GPU, timed (NOTES section 14's prediction: up to ~2x with 2-3 workers).
 # LIMIT (s, default 540) bounds the call; a step starts only with over 60 s left. Results to $OUT.
 start=$(date +%s)
 left() { echo $(( ${LIMIT:-540} - ($(date +%s) - start) )); }
@@ -34,7 +37,7 @@ fi
 export PYTHONPATH=/tmp/site:$PWD:$PWD/benchmarks PYTHONUNBUFFERED=1
 python3 -c "import warp; warp.init(); print('warp', warp.__version__)" 2>&1 | tail -1
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee $OUT/gpu.txt
-for v in ${VARIANTS:-base unroll10 nocb fused}; do
+for v in ${VARIANTS-base unroll10 nocb fused}; do
     [ $(left) -gt 60 ] || { echo "skipped $v: $(left) s left"; continue; }
     modes=rollout; [ $v = base ] && modes=${BASE_MODES:-rollout,bare}
     case $v in
@@ -54,5 +57,15 @@ for spec in $EVOLVE; do  # RUNSxGENERATIONS:TOLERANCE, e.g. "1x5:1e-6 1x5:1e-8"
     timeout $(( $(left) - 10 )) python3 benchmarks/gpu_evolve.py $OUT capsule ${rg%x*} ${rg#*x} \
         4000 run.backend=warp physics.tolerance=${spec#*:} 2>&1 \
         | grep -v "^Warp\|Module\|^     /\|iterations limit\|warn_overflow" | tee -a $OUT/call.log
+done
+for w in $SWEEP; do  # workers on this one GPU, e.g. "1 3": the capsule's grid share, 3 gens
+    [ $(left) -gt 90 ] || { echo "skipped sweep with $w workers: $(left) s left"; continue; }
+    t0=$(date +%s)
+    timeout $(( $(left) - 10 )) python3 -m mjx_gripper sweep --objects capsule \
+        --sizes large medium small --seeds ${SWEEP_SEEDS:-10} --population 100 \
+        --generations ${SWEEP_GENS:-3} --steps 4000 --backend warp --workers $w \
+        --out /tmp/sweep-$w 2>&1 | grep -v "^Warp\|Module\|^     /\|iterations limit\|warn_overflow" \
+        | tee -a $OUT/call.log
+    echo "sweep with $w worker(s) on one GPU: $(( $(date +%s) - t0 )) s" | tee -a $OUT/call.log
 done
 echo "trace call done after $(( $(date +%s) - start )) s"
