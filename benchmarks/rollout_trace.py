@@ -64,8 +64,8 @@ def union_us(spans) -> float:
     return total
 
 
-def summarise(trace: dict, steps: int, top: int = 40) -> dict:
-    """Per-name counts and time a physics step on the GPU and on the host (see module doc)."""
+def _events_and_names(trace) -> tuple[list, dict, dict]:
+    """(events, {pid: process name}, {(pid, tid): thread name}) of a Chrome-format trace."""
     events = trace["traceEvents"] if isinstance(trace, dict) else trace
     pname, tname = {}, {}
     for e in events:
@@ -73,17 +73,25 @@ def summarise(trace: dict, steps: int, top: int = 40) -> dict:
             pname[e["pid"]] = e["args"]["name"]
         if e.get("ph") == "M" and e.get("name") == "thread_name":
             tname[(e["pid"], e.get("tid"))] = e["args"]["name"]
+    return events, pname, tname
+
+
+def _on_gpu(e, pname) -> bool:
+    return "GPU" in pname.get(e["pid"], "")
+
+
+def summarise(trace: dict, steps: int, top: int = 40) -> dict:
+    """Per-name counts and time a physics step on the GPU and on the host (see module doc)."""
+    events, pname, tname = _events_and_names(trace)
+    xs = [e for e in events if e.get("ph") == "X"]
     gpu = defaultdict(lambda: [0, 0.0])
     host = defaultdict(lambda: [0, 0.0])
     gpu_spans, all_spans, streams = [], [], defaultdict(float)
-    for e in events:
-        if e.get("ph") != "X":
-            continue
+    for e in xs:
         ts, dur = float(e["ts"]), float(e.get("dur", 0.0))
         all_spans.append((ts, ts + dur))
-        proc = pname.get(e["pid"], str(e["pid"]))
         name = re.sub(r"_[0-9a-f]{8}\b", "", e["name"])[:90]
-        if "/device:GPU" in proc or "GPU" in proc.split(":")[-1]:
+        if _on_gpu(e, pname):
             g = gpu[name]
             gpu_spans.append((ts, ts + dur))
             streams[tname.get((e["pid"], e.get("tid")), str(e.get("tid")))] += dur
@@ -91,19 +99,20 @@ def summarise(trace: dict, steps: int, top: int = 40) -> dict:
             g = host[name]
         g[0] += 1
         g[1] += dur
+    wall = (max(e for _, e in all_spans) - min(s for s, _ in all_spans)) if all_spans else 0.0
+    gpu_wall = ((max(e for _, e in gpu_spans) - min(s for s, _ in gpu_spans))
+                if gpu_spans else 0.0)
 
     # one stretch of the timeline from the middle of the trace: what runs when, both sides
-    xs = sorted((e for e in events if e.get("ph") == "X"), key=lambda e: float(e["ts"]))
+    xs.sort(key=lambda e: float(e["ts"]))
     window = []
     if xs:
         t0 = float(xs[len(xs) // 2]["ts"])
-        span = 3 * wall_us(xs) / steps
         for e in xs:
             ts = float(e["ts"])
-            if t0 <= ts <= t0 + span and len(window) < 600:
-                proc = pname.get(e["pid"], str(e["pid"]))
+            if t0 <= ts <= t0 + 3 * wall / steps and len(window) < 600:
                 window.append([round(ts - t0, 1), round(float(e.get("dur", 0.0)), 1),
-                               "gpu" if "GPU" in proc else "host",
+                               "gpu" if _on_gpu(e, pname) else "host",
                                tname.get((e["pid"], e.get("tid")), str(e.get("tid")))[:30],
                                e["name"][:80]])
 
@@ -111,9 +120,6 @@ def summarise(trace: dict, steps: int, top: int = 40) -> dict:
         rows = sorted(d.items(), key=lambda kv: -kv[1][1])[:top]
         return [[k, c / steps, us / steps / 1e3] for k, (c, us) in rows]
 
-    wall = (max(e for _, e in all_spans) - min(s for s, _ in all_spans)) if all_spans else 0.0
-    gpu_wall = ((max(e for _, e in gpu_spans) - min(s for s, _ in gpu_spans))
-                if gpu_spans else 0.0)
     return {
         "processes": sorted(set(pname.values())),
         "traced_wall_ms_per_step": wall / steps / 1e3,
@@ -127,19 +133,13 @@ def summarise(trace: dict, steps: int, top: int = 40) -> dict:
     }
 
 
-def wall_us(xs) -> float:
-    return max(float(e["ts"]) + float(e.get("dur", 0.0)) for e in xs) - float(xs[0]["ts"])
-
-
 def per_step(trace: dict, block: int = 100) -> list[dict]:
     """The GPU timeline cut into physics steps (at each step's one narrowphase kernel), averaged
     over blocks of `block` steps: span, busy time and the largest idle gap (us), and how many
     line searches and Cholesky factorizations (the Newton solver's init plus one per traced
     iteration) the trace shows a step."""
-    events = trace["traceEvents"] if isinstance(trace, dict) else trace
-    pname = {e["pid"]: e["args"]["name"] for e in events
-             if e.get("ph") == "M" and e.get("name") == "process_name"}
-    gpu = sorted((e for e in events if e.get("ph") == "X" and "GPU" in pname.get(e["pid"], "")),
+    events, pname, _ = _events_and_names(trace)
+    gpu = sorted((e for e in events if e.get("ph") == "X" and _on_gpu(e, pname)),
                  key=lambda e: float(e["ts"]))
     cuts = [i for i, e in enumerate(gpu) if e["name"].startswith("_primitive_narrowphase")]
     rows = []
