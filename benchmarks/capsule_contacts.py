@@ -30,6 +30,31 @@ from mjx_gripper.reference import load_reference_hands
 from mjx_gripper.scene import palm_gap, size_scale
 
 
+def use_capsule_box(which: str) -> None:
+    """`ours`: MJX's (capsule, box) pairs through capsule_box_experiment.py from now on;
+    `mjx`: MJX as it is."""
+    if which == "ours":
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from capsule_box_experiment import install
+
+        install()
+
+
+def c_grasp(cfg, name: str, angles_deg):
+    """MuJoCo C runs reference hand `name` through the script at each angle (deg):
+    (MujocoRollout, the hand's MjModel, Outcome, the per-period record)."""
+    roll = MujocoRollout(cfg, 1)
+    hand = load_reference_hands()[name]
+    k = len(angles_deg)
+    m = roll.hand_model(hand.active, hand.length, hand.height, size_scale(cfg))
+    record = []
+    outcome = roll.simulate([m] * k, roll.idx, np.stack([hand.active] * k),
+                            np.deg2rad(np.asarray(angles_deg, np.float64)), np.zeros((k, 2)),
+                            np.full(k, size_scale(cfg)), np.full(k, palm_gap(cfg)),
+                            record=record)
+    return roll, m, outcome, record
+
+
 def pair_min_dist(geom, dist, obj, blocks):
     """{block geom: the smallest distance an engine reports for it against the object, over
     all its contact slots (MJX fills a slot it computed no contact for with 1.0)}."""
@@ -62,22 +87,13 @@ if __name__ == "__main__":
     angles_deg = [float(a) for a in (sys.argv[3] if len(sys.argv) > 3
                                      else "0,45,90,135").split(",")]
     which = sys.argv[4] if len(sys.argv) > 4 else "mjx"
-    if which == "ours":
-        sys.path.insert(0, str(Path(__file__).resolve().parent))
-        from capsule_box_experiment import install
-
-        install()
+    use_capsule_box(which)
     cfg = load_config(overrides={"object.shape": "capsule", "object.size": "large"})
-    roll = MujocoRollout(cfg, 1)
+    roll, m, outcome, record = c_grasp(cfg, name, angles_deg)
     hand = load_reference_hands()[name]
     k = len(angles_deg)
-    m = roll.hand_model(hand.active, hand.length, hand.height, size_scale(cfg))
     active = np.stack([hand.active] * k)
     angles = np.deg2rad(np.asarray(angles_deg))
-    record = []
-    outcome = roll.simulate([m] * k, roll.idx, active, angles, np.zeros((k, 2)),
-                            np.full(k, size_scale(cfg)), np.full(k, palm_gap(cfg)),
-                            record=record)
     obj = roll.idx.object_geom
     blocks = {int(g) for g in np.asarray(roll.idx.block_geom).reshape(-1) if g >= 0}
     mx = mjx.put_model(m)

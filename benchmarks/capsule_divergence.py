@@ -18,31 +18,21 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+from capsule_contacts import c_grasp, use_capsule_box  # benchmarks/, this script's folder
 from mujoco import mjx
 
 from mjx_gripper.config import load_config
-from mjx_gripper.mujoco_c import MujocoRollout, restore_period
-from mjx_gripper.reference import load_reference_hands
-from mjx_gripper.scene import palm_gap, size_scale
+from mjx_gripper.mujoco_c import restore_period
 
 out_dir = Path(sys.argv[1])
 angle = float(sys.argv[2]) if len(sys.argv) > 2 else 45.0
 name = sys.argv[3] if len(sys.argv) > 3 else "medium_sphere"
 which = sys.argv[4] if len(sys.argv) > 4 else "mjx"
-if which == "ours":
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from capsule_box_experiment import install
-
-    install()
+use_capsule_box(which)
 overrides = {"object.shape": "capsule", "object.size": "large"}
 overrides.update(kv.split("=", 1) for kv in sys.argv[5:])  # key=value config overrides
 cfg = load_config(overrides=overrides)
-roll = MujocoRollout(cfg, 1)
-hand = load_reference_hands()[name]
-m = roll.hand_model(hand.active, hand.length, hand.height, size_scale(cfg))
-record = []
-roll.simulate([m], roll.idx, np.stack([hand.active]), np.deg2rad([angle]), np.zeros((1, 2)),
-              np.full(1, size_scale(cfg)), np.full(1, palm_gap(cfg)), record=record)
+roll, m, _, record = c_grasp(cfg, name, [angle])
 oq, od, obj = roll.idx.object_qpos, roll.idx.object_dof, roll.idx.object_geom
 n_sub = cfg.controller.control_substeps
 mx = mjx.put_model(m)
