@@ -24,6 +24,7 @@
 # LIMIT (s, default 540) bounds the call; a step starts only with over 60 s left. Results to $OUT.
 start=$(date +%s)
 left() { echo $(( ${LIMIT:-540} - ($(date +%s) - start) )); }
+filter() { grep -v "^Warp\|Module\|^     /\|iterations limit"; }  # Warp's load messages
 if [ -f /tmp/wp/p1 ]; then  # site_payload.sh's parts
     cp .sp4/p4 /tmp/wp/ 2>/dev/null; mkdir -p /tmp/site
     ls /tmp/wp/p2 /tmp/wp/p3 /tmp/wp/p4 > /dev/null || { echo "COLD: a part is missing"; exit 3; }
@@ -48,15 +49,15 @@ for v in ${VARIANTS-base unroll10 nocb fused}; do
         syncg) export SYNC=1 XLA_FLAGS=--xla_gpu_graph_min_graph_size=1 ;;
     esac
     timeout $(( $(left) - 10 )) python3 benchmarks/rollout_trace.py $OUT $v ${WORLDS:-400,16000} \
-        ${STEPS:-1000} $modes 2>&1 | grep -v "^Warp\|Module\|^     /\|iterations limit" | tee -a $OUT/call.log
+        ${STEPS:-1000} $modes 2>&1 | filter | tee -a $OUT/call.log
     unset KEEP UNROLL XLA_FLAGS SET SYNC
 done
 for spec in $EVOLVE; do  # RUNSxGENERATIONS:TOLERANCE, e.g. "1x5:1e-6 1x5:1e-8"
     [ $(left) -gt 60 ] || { echo "skipped evolve $spec: $(left) s left"; continue; }
     rg=${spec%:*}
     timeout $(( $(left) - 10 )) python3 benchmarks/gpu_evolve.py $OUT capsule ${rg%x*} ${rg#*x} \
-        4000 run.backend=warp physics.tolerance=${spec#*:} 2>&1 \
-        | grep -v "^Warp\|Module\|^     /\|iterations limit\|warn_overflow" | tee -a $OUT/call.log
+        4000 run.backend=warp physics.tolerance=${spec#*:} 2>&1 | filter | grep -v warn_overflow \
+        | tee -a $OUT/call.log
 done
 for w in $SWEEP; do  # workers on this one GPU, e.g. "1 3": the capsule's grid share, 3 gens
     [ $(left) -gt 90 ] || { echo "skipped sweep with $w workers: $(left) s left"; continue; }
@@ -64,7 +65,7 @@ for w in $SWEEP; do  # workers on this one GPU, e.g. "1 3": the capsule's grid s
     timeout $(( $(left) - 10 )) python3 -m mjx_gripper sweep --objects capsule \
         --sizes large medium small --seeds ${SWEEP_SEEDS:-10} --population 100 \
         --generations ${SWEEP_GENS:-3} --steps 4000 --backend warp --workers $w \
-        --out /tmp/sweep-$w 2>&1 | grep -v "^Warp\|Module\|^     /\|iterations limit\|warn_overflow" \
+        --out /tmp/sweep-$w 2>&1 | filter | grep -v warn_overflow \
         | tee -a $OUT/call.log
     echo "sweep with $w worker(s) on one GPU: $(( $(date +%s) - t0 )) s" | tee -a $OUT/call.log
 done
