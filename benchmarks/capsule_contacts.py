@@ -40,11 +40,10 @@ def use_capsule_box(which: str) -> None:
         install()
 
 
-def c_grasp(cfg, name: str, angles_deg):
-    """MuJoCo C runs reference hand `name` through the script at each angle (deg):
-    (MujocoRollout, the hand's MjModel, Outcome, the per-period record)."""
+def c_grasp(cfg, hand, angles_deg):
+    """MuJoCo C runs reference hand `hand` (a ReferenceHand) through the script at each angle
+    (deg): (MujocoRollout, the hand's MjModel, Outcome, the per-period record)."""
     roll = MujocoRollout(cfg, 1)
-    hand = load_reference_hands()[name]
     k = len(angles_deg)
     m = roll.hand_model(hand.active, hand.length, hand.height, size_scale(cfg))
     record = []
@@ -89,8 +88,8 @@ if __name__ == "__main__":
     which = sys.argv[4] if len(sys.argv) > 4 else "mjx"
     use_capsule_box(which)
     cfg = load_config(overrides={"object.shape": "capsule", "object.size": "large"})
-    roll, m, outcome, record = c_grasp(cfg, name, angles_deg)
     hand = load_reference_hands()[name]
+    roll, m, outcome, record = c_grasp(cfg, hand, angles_deg)
     k = len(angles_deg)
     active = np.stack([hand.active] * k)
     angles = np.deg2rad(np.asarray(angles_deg))

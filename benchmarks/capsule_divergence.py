@@ -23,6 +23,7 @@ from mujoco import mjx
 
 from mjx_gripper.config import load_config
 from mjx_gripper.mujoco_c import restore_period
+from mjx_gripper.reference import load_reference_hands
 
 out_dir = Path(sys.argv[1])
 angle = float(sys.argv[2]) if len(sys.argv) > 2 else 45.0
@@ -32,7 +33,7 @@ use_capsule_box(which)
 overrides = {"object.shape": "capsule", "object.size": "large"}
 overrides.update(kv.split("=", 1) for kv in sys.argv[5:])  # key=value config overrides
 cfg = load_config(overrides=overrides)
-roll, m, _, record = c_grasp(cfg, name, [angle])
+roll, m, _, record = c_grasp(cfg, load_reference_hands()[name], [angle])
 oq, od, obj = roll.idx.object_qpos, roll.idx.object_dof, roll.idx.object_geom
 n_sub = cfg.controller.control_substeps
 mx = mjx.put_model(m)
