@@ -19,12 +19,13 @@
 # Then for each RUNSxGENERATIONS:TOLERANCE in EVOLVE (e.g. "1x6:1e-6 1x6:1e-8"),
 # benchmarks/gpu_evolve.py on the large capsule with Warp at that tolerance.
 # Then for each W in SWEEP (e.g. "1 3"), `mjx-gripper sweep` of the capsule's grid share
-# (3 sizes x SWEEP_SEEDS=10 seeds, 100 x 4 x 4000 steps, SWEEP_GENS=3 generations) with W
-# workers on this one GPU, timed (NOTES section 14's prediction: up to ~2x with 2-3 workers).
+# (3 sizes x SWEEP_SEEDS=10 seeds, 100 x 4 x 4000 steps, SWEEP_GENS=5 generations) with W
+# workers on this one GPU, timed, its lines stamped and summarised (sweep_timing.py: per-worker
+# generation times, steady env-steps/s; NOTES section 14's prediction: up to ~2x with 2-3).
 # LIMIT (s, default 540) bounds the call; a step starts only with over 60 s left. Results to $OUT.
 start=$(date +%s)
 left() { echo $(( ${LIMIT:-540} - ($(date +%s) - start) )); }
-filter() { grep -v "^Warp\|Module\|^     /\|iterations limit"; }  # Warp's load messages
+filter() { grep --line-buffered -v "^Warp\|Module\|^     /\|iterations limit"; }  # Warp's load messages
 if [ -f /tmp/wp/p1 ]; then  # site_payload.sh's parts
     cp .sp4/p4 /tmp/wp/ 2>/dev/null; mkdir -p /tmp/site
     ls /tmp/wp/p2 /tmp/wp/p3 /tmp/wp/p4 > /dev/null || { echo "COLD: a part is missing"; exit 3; }
@@ -64,9 +65,12 @@ for w in $SWEEP; do  # workers on this one GPU, e.g. "1 3": the capsule's grid s
     t0=$(date +%s)
     timeout $(( $(left) - 10 )) python3 -m mjx_gripper sweep --objects capsule \
         --sizes large medium small --seeds ${SWEEP_SEEDS:-10} --population 100 \
-        --generations ${SWEEP_GENS:-3} --steps 4000 --backend warp --workers $w \
-        --out /tmp/sweep-$w 2>&1 | filter | grep -v warn_overflow \
+        --generations ${SWEEP_GENS:-5} --steps 4000 --backend warp --workers $w \
+        --out /tmp/sweep-$w 2>&1 | filter | grep --line-buffered -v warn_overflow \
+        | python3 benchmarks/sweep_timing.py stamp | tee $OUT/sweep-$w.log | cut -d" " -f2- \
         | tee -a $OUT/call.log
     echo "sweep with $w worker(s) on one GPU: $(( $(date +%s) - t0 )) s" | tee -a $OUT/call.log
+    python3 benchmarks/sweep_timing.py summarise $OUT/sweep-$w.log /tmp/sweep-$w $w \
+        $OUT/sweep-$w.json 2>&1 | tee -a $OUT/call.log
 done
 echo "trace call done after $(( $(date +%s) - start )) s"
