@@ -304,7 +304,7 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=1, metavar="N",
                    help="evolve in N processes, one per visible NVIDIA GPU "
                         "(CUDA_VISIBLE_DEVICES), the runs balanced by worlds (default 1: this "
-                        "process)")
+                        "process); more workers than GPUs share them and run slower")
 
 
 @command("sweep", "evolve every object x size x seed into one sweep directory, then report",

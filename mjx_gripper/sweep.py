@@ -14,10 +14,12 @@ The default grid is small (the medium sphere and capsule, 2 seeds, `DEFAULT_BUDG
 2-core CPU); `THESIS_GRID` with `THESIS_BUDGET` is the thesis's experiment (a GPU's work).
 
 `run_sweep(workers=N)` splits the runs over N processes (`sweep_worker.py`), one per visible
-NVIDIA GPU (`CUDA_VISIBLE_DEVICES`), for a machine with several: `partition` balances them by
-worlds (hands x samples), cutting a large group into pieces of consecutive runs. A run's
-result does not depend on which runs it is batched with (tests/test_evolve_batch.py), so the
-sweep's runs are the same whatever N is (on a backend that is bit-reproducible).
+NVIDIA GPU (`CUDA_VISIBLE_DEVICES`), for a machine with several (workers that share a GPU
+take turns on it, which measured slower than one process: `gpu_sharing_note`). `partition`
+balances them by worlds (hands x samples), cutting a large group into pieces of consecutive
+runs. A run's result does not depend on which runs it is batched with
+(tests/test_evolve_batch.py), so the sweep's runs are the same whatever N is (on a backend that
+is bit-reproducible).
 """
 
 from __future__ import annotations
@@ -271,8 +273,8 @@ def run_workers(cfgs: Sequence[Config], statuses: Sequence[str], overrides: dict
     """Evolves `cfgs` (with their run_status) in `workers` processes (python -m
     mjx_gripper.sweep_worker PLAN.json).
 
-    Worker i sees GPU i (CUDA_VISIBLE_DEVICES, round-robin when workers outnumber GPUs; JAX's
-    preallocation is then shared out). Without a GPU the workers share the CPU's cores
+    Worker i sees GPU i (CUDA_VISIBLE_DEVICES, round-robin when workers outnumber GPUs, which
+    runs slower: gpu_sharing_note; worker_setting). Without a GPU the workers share the CPU's cores
     (MuJoCo C threads split between them). Their progress lines pass through as they come.
     SweepError if a worker fails (the others finish; rerunning the sweep resumes).
     """
@@ -282,10 +284,11 @@ def run_workers(cfgs: Sequence[Config], statuses: Sequence[str], overrides: dict
                      None) for c in cfgs if status[id(c)] == "finished"]
     plans = partition(todo, workers) if todo else []
     gpus = [] if cfgs[0].run.backend == "mujoco" else visible_gpus()
-    per_gpu = -(-len(plans) // len(gpus)) if gpus else 0
     if plans and not gpus:
         progress(f"{len(plans)} workers share this machine's {os.cpu_count()} CPU cores "
                  "(no NVIDIA GPU visible, or backend mujoco)")
+    if plans and len(plans) > len(gpus) > 0:
+        progress(gpu_sharing_note(len(plans), len(gpus)))
     plan_dir = out_dir / "workers"
     plan_dir.mkdir(parents=True, exist_ok=True)
     procs, tails = [], []
@@ -294,14 +297,7 @@ def run_workers(cfgs: Sequence[Config], statuses: Sequence[str], overrides: dict
     if backend is not None:
         base["run.backend"] = backend
     for i, plan in enumerate(plans):
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        extra = {}
-        if gpus:
-            env["CUDA_VISIBLE_DEVICES"] = gpus[i % len(gpus)]
-            if per_gpu > 1 and "XLA_PYTHON_CLIENT_MEM_FRACTION" not in os.environ:
-                env["XLA_PYTHON_CLIENT_MEM_FRACTION"] = f"{0.9 / per_gpu:.2f}"
-        elif "run.num_threads" not in overrides:
-            extra["run.num_threads"] = max(1, (os.cpu_count() or 1) // len(plans))
+        env, extra = worker_setting(i, len(plans), gpus, os.environ, overrides)
         runs = [{**base, **extra, "object.shape": c.object.shape, "object.size": c.object.size,
                  "run.seed": c.run.seed} for c in plan]
         path = plan_dir / f"worker-{i}.json"
@@ -349,6 +345,31 @@ def run_workers(cfgs: Sequence[Config], statuses: Sequence[str], overrides: dict
                              float(best["fitness"])))
     order = {(c.object.shape, c.object.size, c.run.seed): k for k, c in enumerate(cfgs)}
     return sorted(done, key=lambda r: order[(r.shape, r.size, r.seed)])
+
+
+def gpu_sharing_note(workers: int, gpus: int) -> str:
+    """The progress line of a sweep with more workers than GPUs."""
+    return (f"{workers} workers share {gpus} GPU(s). Processes on one GPU take turns on it "
+            "unless CUDA MPS runs: on an H100, 3 workers were 32% slower than 1 worker with "
+            "all the runs, and as fast under MPS (benchmarks/NOTES.md section 16). "
+            "--workers beyond the GPUs does not pay")
+
+
+def worker_setting(i: int, workers: int, gpus: Sequence[str], environ, overrides: dict
+                   ) -> tuple[dict[str, str], dict[str, Any]]:
+    """Worker i's environment and extra config overrides: GPU i mod len(gpus) (with JAX's
+    preallocation shared out among the workers on one GPU); without GPUs, a share of the
+    CPU's cores for MuJoCo C's threads (unless run.num_threads is set)."""
+    env = dict(environ, PYTHONUNBUFFERED="1")
+    extra: dict[str, Any] = {}
+    if gpus:
+        env["CUDA_VISIBLE_DEVICES"] = gpus[i % len(gpus)]
+        per_gpu = -(-workers // len(gpus))
+        if per_gpu > 1 and "XLA_PYTHON_CLIENT_MEM_FRACTION" not in environ:
+            env["XLA_PYTHON_CLIENT_MEM_FRACTION"] = f"{0.9 / per_gpu:.2f}"
+    elif "run.num_threads" not in overrides:
+        extra["run.num_threads"] = max(1, (os.cpu_count() or 1) // workers)
+    return env, extra
 
 
 def _pump(i: int, proc: subprocess.Popen, lines: queue.Queue) -> None:

@@ -16,6 +16,7 @@ from mjx_gripper.sweep import (
     run_worlds,
     seed_list,
     sweep_configs,
+    worker_setting,
 )
 
 BUDGET = {"ga.population_size": 10, "ga.elite_fraction": 0.2, "ga.num_generations": 2,
@@ -156,6 +157,21 @@ def test_partition_covers_every_run_once_balanced_by_worlds(tmp_path):
     assert all(len({group_key(c) for c in p}) == 1 for p in partition(cfgs, 8))
     with pytest.raises(ValueError, match="workers"):
         partition(cfgs, 0)
+
+
+def test_worker_setting_deals_gpus_round_robin_and_shares_memory_only_when_shared():
+    env = {"PATH": "/bin"}
+    for i, gpu in enumerate("01010"):  # 5 workers on 2 GPUs: 3 on a GPU at most
+        e, extra = worker_setting(i, 5, ["0", "1"], env, {})
+        assert e["CUDA_VISIBLE_DEVICES"] == gpu and e["PATH"] == "/bin" and extra == {}
+        assert e["XLA_PYTHON_CLIENT_MEM_FRACTION"] == "0.30"
+    e, _ = worker_setting(1, 2, ["0", "1"], env, {})  # one worker a GPU: JAX's own default
+    assert "XLA_PYTHON_CLIENT_MEM_FRACTION" not in e and e["CUDA_VISIBLE_DEVICES"] == "1"
+    e, _ = worker_setting(0, 3, ["0"], {**env, "XLA_PYTHON_CLIENT_MEM_FRACTION": "0.5"}, {})
+    assert e["XLA_PYTHON_CLIENT_MEM_FRACTION"] == "0.5"  # the user's own setting is kept
+    e, extra = worker_setting(0, 2, [], env, {})  # CPU: MuJoCo C's threads split
+    assert "CUDA_VISIBLE_DEVICES" not in e and extra["run.num_threads"] >= 1
+    assert worker_setting(0, 2, [], env, {"run.num_threads": 3})[1] == {}
 
 
 def test_sweep_in_two_worker_processes_equals_one_process(sweep, tmp_path):
