@@ -189,8 +189,7 @@ def evolve_command(args: argparse.Namespace) -> int:
     ga, num_samples = cfg.ga, training_samples(cfg).num_samples
     say(f"backend {evaluator.backend} on {evolve.device_name(evaluator.backend, cfg)}")
     if evolve.bit_reproducible(evaluator.backend) is False:
-        say("MuJoCo Warp orders contacts by GPU atomics: a rerun of this seed agrees in outcome, "
-            "not bit for bit (--backend mujoco for bit-identical reruns)")
+        say(evolve.not_reproducible_note(evaluator.backend))
     say(f"object {cfg.object.size} {cfg.object.shape}, seed {cfg.run.seed}: "
         f"{ga.population_size} hands x {num_samples} sample{'s' if num_samples > 1 else ''} x "
         f"{ga.num_generations} generations, {cfg.world.num_steps} steps per sample")

@@ -135,16 +135,25 @@ def device_name(backend: str, cfg: Config) -> str:
 
 def bit_reproducible(backend: str) -> bool | None:
     """Whether a rerun of a seed gives the same bits here: MuJoCo C and MJX on a CPU do (tested);
-    MuJoCo Warp on a GPU does not (it orders contacts by GPU atomics; seen on an H100); None
-    where it is not measured (MJX on a GPU, Warp on a CPU)."""
+    on a GPU neither MuJoCo Warp (it orders contacts by GPU atomics) nor MJX's JAX backend
+    (XLA's GPU reductions; benchmarks/NOTES.md section 16) does, both seen on an H100; None
+    where it is not measured (Warp on a CPU)."""
     if backend == "mujoco":
         return True
     cpu = jax.devices()[0].platform == "cpu"
-    if backend == "mjx" and cpu:
-        return True
+    if backend == "mjx":
+        return cpu
     if backend == "warp" and not cpu:
         return False
     return None
+
+
+def not_reproducible_note(backend: str) -> str:
+    """Why a rerun on this GPU backend agrees in outcome but not in bits (cli's evolve line)."""
+    why = ("MuJoCo Warp orders contacts by GPU atomics" if backend == "warp" else
+           "XLA's GPU reductions are not run-to-run deterministic")
+    return (f"{why}: a rerun of this seed agrees in outcome, not bit for bit "
+            "(--backend mujoco for bit-identical reruns)")
 
 
 def _duration(seconds: float) -> str:

@@ -38,8 +38,8 @@ def test_named_backend_is_kept(monkeypatch):
 
 @pytest.mark.parametrize("backend, platform, expected", [
     ("mujoco", "cpu", True), ("mjx", "cpu", True),  # tested bit-identical (test_evolve*)
-    ("warp", "gpu", False),                         # seen on an H100 (benchmarks/NOTES.md)
-    ("mjx", "gpu", None), ("warp", "cpu", None),    # not measured
+    ("warp", "gpu", False), ("mjx", "gpu", False),  # seen on an H100 (benchmarks/NOTES.md)
+    ("warp", "cpu", None),                          # not measured
 ])
 def test_bit_reproducible_says_what_was_measured(monkeypatch, backend, platform, expected):
     from mjx_gripper import evolve
