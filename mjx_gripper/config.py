@@ -148,6 +148,8 @@ class RunConfig:
     checkpoint_every: int = 1  # generations
     num_threads: int = 0  # MuJoCo C backend threads, 0 = one per core
     warp_fused: bool = False  # MuJoCo Warp: a control period's steps in one call (warp_period.py)
+    reuse_fitness: bool = True  # ours: a hand identical to one of the last generation is not
+    # simulated again; it takes that hand's outcomes (evolve.RunSession)
 
 
 @dataclasses.dataclass(frozen=True)

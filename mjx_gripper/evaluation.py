@@ -56,6 +56,12 @@ def shard_worlds(arrays: list[np.ndarray]) -> list[jax.Array]:
     return [jax.device_put(a, sharding) for a in arrays]
 
 
+def pad_worlds(arrays: list[np.ndarray], n: int) -> list[np.ndarray]:
+    """The flat world arrays with copies of world 0 appended up to n worlds."""
+    have = np.shape(arrays[0])[0]
+    return [np.concatenate([a, np.repeat(a[:1], n - have, axis=0)]) for a in arrays]
+
+
 def world_layout(genomes, samples: Samples, cfg: Config) -> tuple[np.ndarray, ...]:
     """The flat world arrays (rollout.make_rollout's arguments) for every hand of `genomes`
     (any leading batch shape, flattened to P) in every sample: world = hand x S + sample.
@@ -115,7 +121,7 @@ class Evaluator:
             m, self.idx = build_model(cfg)
             self._mx = mjx.put_model(m)
             self._warp = None
-            self._warp_data, self._warp_data_n = None, 0  # template for the last world count
+            self._warp_data: dict = {}  # world count -> Warp data template (warp_data)
             if self.backend == "warp":
                 try:
                     self._warp = warp_model(cfg, contact_slots(self._mx))
@@ -132,16 +138,22 @@ class Evaluator:
         else:
             raise ValueError(f"backend {self.backend!r}: expected one of auto, mjx, warp, mujoco")
 
-    def worlds(self, active, length, height, angle, offset, scale, gap=None) -> Outcome:
+    def worlds(self, active, length, height, angle, offset, scale, gap=None,
+               pad_to: int | None = None) -> Outcome:
         """Runs W independent worlds (flat arrays, see rollout.make_rollout); numpy Outcome.
 
         `scale` is relative to the compiled object (`idx.half_sizes`: the large size for every
         shape but the cylinder); `evaluate` converts the config's size into it. `gap` (m, per
         world) defaults to this config's palm gap. On MJX with several local
         devices the worlds are sharded over them (padded to a multiple of the device count).
+        `pad_to`: on MJX and Warp, which compile one rollout per world count, fewer worlds are
+        padded up to this many (copies of the first, whose results are dropped), so that calls
+        of varying size share a compiled rollout; MuJoCo C runs exactly the W worlds.
         """
         n = np.shape(active)[0]
         gap = np.full(n, self.idx.gap, np.float32) if gap is None else np.asarray(gap)
+        if n == 0:
+            raise ValueError("no worlds to run")
         if self.idx.shape == "cylinder" and not np.allclose(scale, 1.0):
             raise ValueError("the cylinder is a mesh whose size is fixed when the model is "
                              "compiled: evaluate other cylinder sizes with an Evaluator built "
@@ -151,6 +163,8 @@ class Evaluator:
                            np.asarray(angle), np.asarray(offset), np.asarray(scale), gap)
         args = [np.asarray(active, bool)] + [np.asarray(x, np.float32) for x in
                                              (length, height, angle, offset, scale, gap)]
+        if pad_to is not None and pad_to > n:
+            args = pad_worlds(args, pad_to)
         args = self.device_args(args)
         out = jax.device_get(self._rollout(*args))
         return Outcome(*(np.asarray(x)[:n] for x in out))
@@ -164,15 +178,18 @@ class Evaluator:
         from .rollout import warp_data
 
         n = np.shape(arrays[0])[0]
-        if self._warp_data_n != n:
-            self._warp_data, self._warp_data_n = warp_data(self._warp, n), n
-        return [jnp.asarray(a) for a in arrays] + [self._warp_data]
+        if n not in self._warp_data:
+            if len(self._warp_data) >= 4:  # keep the 4 latest sizes' buffers on the device
+                del self._warp_data[next(iter(self._warp_data))]
+            self._warp_data[n] = warp_data(self._warp, n)
+        return [jnp.asarray(a) for a in arrays] + [self._warp_data[n]]
 
-    def evaluate(self, genomes, samples: Samples) -> Evaluation:
-        """Fitness (mean over samples) and per-sample outcomes of every hand in every sample."""
+    def evaluate(self, genomes, samples: Samples, pad_to: int | None = None) -> Evaluation:
+        """Fitness (mean over samples) and per-sample outcomes of every hand in every sample
+        (`pad_to`: worlds, as in `worlds`)."""
         batch = np.shape(genomes.active)[:-2]
         s = samples.num_samples
-        out = self.worlds(*world_layout(genomes, samples, self.cfg))
+        out = self.worlds(*world_layout(genomes, samples, self.cfg), pad_to=pad_to)
         out = Outcome(*(np.asarray(x).reshape(batch + (s,)) for x in out))
         return Evaluation(np.asarray(out.fitness, np.float32).mean(-1), out)
 

@@ -10,6 +10,14 @@ Keys: root = jax.random.key(seed); generation g uses fold_in(root, g) (generatio
 population; g >= 1: the variation). A resumed run therefore needs only the seed and the
 checkpoint's generation, and replays the same bits: its metrics (all but `seconds`) and best hand
 equal an uninterrupted run's. Evaluation itself draws no randomness (training samples are fixed).
+
+Repeated hands (`run.reuse_fitness`, on by default): in `run` and `run_many`, a child identical
+to a hand of the last generation (each elite's unmutated clone, and clones no variation
+touched: about 30% of a population) takes that hand's outcomes instead of being simulated again
+(`repeated_hands`). On MuJoCo C and MJX on a CPU this is bit-identical to simulating it
+(tests/test_evolve.py); on a GPU, where reruns differ in bits, it keeps an elite's fitness
+rather than redrawing it. The compiling backends pad the remaining worlds to a quarter of the
+population's (`padded_worlds`). `make_step`, the pure step, always simulates every child.
 """
 
 from __future__ import annotations
@@ -249,6 +257,9 @@ class RunSession:
                  progress: Callable[[str], None] = print):
         self.cfg, self.rd, self.progress = cfg, rd, progress
         self.num_generations = cfg.ga.num_generations
+        self.num_samples = training_samples(cfg).num_samples
+        self.full_worlds = cfg.ga.population_size * self.num_samples
+        self._source = np.zeros(0, np.int64)  # pending(): each child's repeated hand, or -1
         self.root = jax.random.key(cfg.run.seed)
         self.vary_fn = jax.jit(partial(next_population, cfg=cfg))
         self.ckpt_info = {"num_generations": self.num_generations, "seed": cfg.run.seed,
@@ -271,7 +282,9 @@ class RunSession:
         return self.state is not None and self.state.generation >= self.num_generations - 1
 
     def pending(self) -> Genome | None:
-        """The population to evaluate next, or None when the run is complete."""
+        """The hands to simulate next, or None when the run is complete: the next population
+        (generation 0's random hands, or the children), less those that repeat a hand of the
+        last generation when run.reuse_fitness (possibly none left: 0 hands)."""
         if self.done:
             return None
         self._start = time.perf_counter()
@@ -281,12 +294,20 @@ class RunSession:
         else:
             key = generation_key(self.root, self.state.generation + 1)
             self._children = self.vary_fn(key, self.state.population, self.state.fitness)
-        return self._children
+        p = self.cfg.ga.population_size
+        self._source = (repeated_hands(self._children, self.state.population)
+                        if self.state is not None and self.cfg.run.reuse_fitness
+                        else np.full(p, -1, np.int64))
+        return index(self._children, np.flatnonzero(self._source < 0))
 
-    def complete(self, evaluation: Evaluation) -> None:
-        """Takes the evaluation of `pending()`'s population and records the generation."""
+    def complete(self, evaluation: Evaluation | None) -> None:
+        """Takes the evaluation of `pending()`'s hands (None when it gave none) and records
+        the generation; repeated hands take their earlier outcomes."""
         first = self.state is None
         generation = 0 if first else self.state.generation + 1
+        simulated = int(np.sum(self._source < 0))
+        if simulated < len(self._source):
+            evaluation = _merged(self._source, self.state.outcome, evaluation)
         self.state = _evaluated(self._children, evaluation, generation, self.state)
         seconds = time.perf_counter() - self._start
         self.rows.append(generation_metrics(self.state, seconds))
@@ -300,11 +321,51 @@ class RunSession:
             # The first step of a process compiles next_population: leave it out of the rate.
             if len(self.timed) > 1:
                 eta = float(np.mean(self.timed[1:])) * (self.num_generations - 1 - g)
-        self.progress(progress_line(self.rows[-1], self.num_generations, eta))
+        line = progress_line(self.rows[-1], self.num_generations, eta)
+        if simulated < len(self._source):
+            line += f"  [{simulated}/{len(self._source)} simulated]"
+        self.progress(line)
 
     def finish(self) -> EvolutionState:
         _finish(self.rd, self.cfg, self.state, self.rows)
         return self.state
+
+
+def repeated_hands(children: Genome, previous: Genome) -> np.ndarray:
+    """int64[P]: for each child, the index of a hand of `previous` identical to it (the same
+    active mask and sizes, bit for bit, inactive entries included), else -1."""
+    def keys(g: Genome) -> list[bytes]:
+        a, ln, h = (np.asarray(x) for x in (g.active, g.length, g.height))
+        return [a[i].tobytes() + ln[i].tobytes() + h[i].tobytes() for i in range(a.shape[0])]
+
+    seen: dict[bytes, int] = {}
+    for j, k in enumerate(keys(previous)):
+        seen.setdefault(k, j)
+    return np.array([seen.get(k, -1) for k in keys(children)], np.int64)
+
+
+def _merged(source: np.ndarray, previous: Outcome, fresh: Evaluation | None) -> Evaluation:
+    """The whole population's Evaluation: hand i's outcomes are previous[source[i]] where
+    source[i] >= 0, else the next of `fresh`'s (in order). The training samples and the
+    simulation are deterministic on MuJoCo C and MJX on a CPU, so this is what simulating the
+    repeated hands again gives, bit for bit."""
+    new = source < 0
+    fields = []
+    for name in Outcome._fields:
+        x = np.asarray(getattr(previous, name))[np.maximum(source, 0)]
+        if fresh is not None:
+            x[new] = np.asarray(getattr(fresh.outcome, name))
+        fields.append(x)
+    outcome = Outcome(*fields)
+    return Evaluation(np.asarray(outcome.fitness, np.float32).mean(-1), outcome)
+
+
+def padded_worlds(n: int, full: int) -> int:
+    """Worlds a call that simulates n of a generation's `full` worlds is padded to on the
+    compiling backends: the next multiple of a quarter of `full`, so that a run compiles at
+    most 4 rollout sizes however many hands repeat."""
+    quarter = -(-full // 4)
+    return min(full, -(-n // quarter) * quarter) if n else 0
 
 
 def _loop(cfg: Config, rd: RunDir, resume: bool, progress: Callable[[str], None],
@@ -312,7 +373,10 @@ def _loop(cfg: Config, rd: RunDir, resume: bool, progress: Callable[[str], None]
     samples = training_samples(cfg)
     session = RunSession(cfg, rd, resume, evaluator.backend, progress)
     while (population := session.pending()) is not None:
-        session.complete(evaluator.evaluate(population, samples))
+        n = population.active.shape[0]
+        session.complete(evaluator.evaluate(
+            population, samples, pad_to=padded_worlds(n * samples.num_samples,
+                                                      session.full_worlds)) if n else None)
     return session.finish()
 
 
@@ -341,9 +405,10 @@ def batch_compatible(cfgs: list[Config]) -> None:
 
 
 def evaluate_many(evaluator: Evaluator, populations: list[Genome],
-                  cfgs: list[Config]) -> list[Evaluation]:
+                  cfgs: list[Config], pad_to: int | None = None) -> list[Evaluation]:
     """Evaluates several runs' populations (each in its own config's training samples, size
-    and palm gap) in ONE call of the evaluator; returns one Evaluation per run.
+    and palm gap) in ONE call of the evaluator; returns one Evaluation per run (`pad_to`:
+    Evaluator.worlds').
 
     Each world is independent of the others, so every run's numbers are those it gets alone
     (tests/test_evolve_batch.py checks this bit for bit).
@@ -355,7 +420,8 @@ def evaluate_many(evaluator: Evaluator, populations: list[Genome],
         samples = training_samples(cfg)
         parts.append(world_layout(pop, samples, cfg))  # sizes share the compiled object
         shapes.append((pop.active.shape[0], samples.num_samples))
-    out = evaluator.worlds(*(np.concatenate(cols) for cols in zip(*parts, strict=True)))
+    out = evaluator.worlds(*(np.concatenate(cols) for cols in zip(*parts, strict=True)),
+                           pad_to=pad_to)
     results, at = [], 0
     for p, s in shapes:
         o = Outcome(*(np.asarray(x)[at:at + p * s].reshape(p, s) for x in out))
@@ -391,9 +457,15 @@ def run_many(cfgs: list[Config], run_dirs: list[str | Path] | None = None, resum
             live = [(s, pop) for s in sessions if (pop := s.pending()) is not None]
             if not live:
                 break
-            evals = evaluate_many(evaluator, [p for _, p in live], [s.cfg for s, _ in live])
-            for (session, _), ev in zip(live, evals, strict=True):
-                session.complete(ev)
+            need = [(s, p) for s, p in live if p.active.shape[0]]  # 0: every hand repeated
+            worlds = sum(p.active.shape[0] * s.num_samples for s, p in need)
+            evals = (evaluate_many(evaluator, [p for _, p in need], [s.cfg for s, _ in need],
+                                   pad_to=padded_worlds(worlds,
+                                                        sum(s.full_worlds for s, _ in live)))
+                     if need else [])
+            by_session = {id(s): ev for (s, _), ev in zip(need, evals, strict=True)}
+            for session, _ in live:
+                session.complete(by_session.get(id(session)))
         return [(s.finish(), s.rd.path) for s in sessions]
     finally:
         if own_evaluator:

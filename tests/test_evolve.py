@@ -18,8 +18,9 @@ import pytest
 
 from mjx_gripper import evolve
 from mjx_gripper.config import Config, load_config
-from mjx_gripper.evaluation import Evaluator
-from mjx_gripper.genome import index, is_valid
+from mjx_gripper.evaluation import Evaluator, pad_worlds
+from mjx_gripper.fitness import Outcome
+from mjx_gripper.genome import Genome, index, is_valid, stack
 from mjx_gripper.io import checkpoint
 from mjx_gripper.io.run_dir import RunDir, RunDirError
 from mjx_gripper.operators import select_elites
@@ -39,14 +40,16 @@ def with_run(cfg: Config, **changes) -> Config:
 
 
 class CountingEvaluator:
-    """Wraps an Evaluator and counts the populations it evaluates."""
+    """Wraps an Evaluator and counts the populations and hands it evaluates."""
 
     def __init__(self, inner: Evaluator):
-        self.inner, self.cfg, self.backend, self.calls = inner, inner.cfg, inner.backend, 0
+        self.inner, self.cfg, self.backend = inner, inner.cfg, inner.backend
+        self.calls, self.hands = 0, 0
 
-    def evaluate(self, genomes, samples):
+    def evaluate(self, genomes, samples, pad_to=None):
         self.calls += 1
-        return self.inner.evaluate(genomes, samples)
+        self.hands += genomes.active.shape[0]
+        return self.inner.evaluate(genomes, samples, pad_to=pad_to)
 
     def close(self):
         pass
@@ -68,8 +71,8 @@ def quiet(line: str) -> None:
     pass
 
 
-def run(cfg, path, evaluator, **kwargs):
-    state, run_dir = evolve.run(cfg, path, progress=quiet, evaluator=evaluator, **kwargs)
+def run(cfg, path, evaluator, progress=quiet, **kwargs):
+    state, run_dir = evolve.run(cfg, path, progress=progress, evaluator=evaluator, **kwargs)
     return state, RunDir(run_dir)
 
 
@@ -107,6 +110,52 @@ def test_generation_keys_fold_in_the_generation():
     assert not np.array_equal(keys[0], keys[1]) and not np.array_equal(keys[1], keys[2])
     np.testing.assert_array_equal(
         keys[2], jax.random.key_data(jax.random.fold_in(jax.random.key(3), 2)))
+
+
+# ------------------------------------------------------- repeated hands (run.reuse_fitness)
+
+
+def test_reused_outcomes_are_what_simulating_again_gives(tiny_cfg, tiny_evaluator, tmp_path):
+    cfg = with_ga(tiny_cfg, num_generations=4)
+    on, off = CountingEvaluator(tiny_evaluator), CountingEvaluator(tiny_evaluator)
+    lines = []
+    state_on, rd_on = run(cfg, tmp_path / "on", on, progress=lines.append)
+    state_off, rd_off = run(with_run(cfg, reuse_fitness=False), tmp_path / "off", off)
+    assert without_seconds(rd_on.read_metrics()) == without_seconds(rd_off.read_metrics())
+    assert_same_genome(state_on.population, state_off.population)
+    assert_same_genome(state_on.best, state_off.best)
+    for name in Outcome._fields:  # every per-sample outcome, bit for bit
+        np.testing.assert_array_equal(getattr(state_on.outcome, name),
+                                      getattr(state_off.outcome, name))
+    p, g, elites = cfg.ga.population_size, cfg.ga.num_generations, cfg.ga.num_elites
+    assert off.hands == p * g
+    # at least each elite's unmutated clone (keep_elite) is not simulated again
+    assert on.hands <= p * g - (g - 1) * elites
+    assert any(line.endswith(f"/{p} simulated]") for line in lines)
+
+
+def test_repeated_hands_finds_identical_hands_only(tiny_cfg):
+    from mjx_gripper.genome import random_population
+
+    prev = random_population(jax.random.key(0), tiny_cfg, 4)
+    other = random_population(jax.random.key(1), tiny_cfg, 1)
+    one = index(prev, 1)
+    nudged = Genome(one.active, one.length.at[0, 0].add(1e-6), one.height)
+    children = stack([index(prev, 2), index(other, 0), nudged, index(prev, 2), index(prev, 0)])
+    np.testing.assert_array_equal(evolve.repeated_hands(children, prev), [2, -1, -1, 2, 0])
+
+
+def test_padded_worlds_compiles_at_most_four_sizes():
+    for full in (400, 10, 3):
+        padded = [evolve.padded_worlds(n, full) for n in range(1, full + 1)]
+        assert all(n <= m <= full for n, m in zip(range(1, full + 1), padded, strict=True))
+        assert len(set(padded)) <= 4 and padded[-1] == full
+    assert sorted({evolve.padded_worlds(n, 400) for n in range(1, 401)}) == [100, 200, 300, 400]
+    assert evolve.padded_worlds(0, 400) == 0
+    a, b = np.arange(6).reshape(3, 2), np.array([True, False, True])
+    pa, pb = pad_worlds([a, b], 5)
+    np.testing.assert_array_equal(pa, [[0, 1], [2, 3], [4, 5], [0, 1], [0, 1]])
+    np.testing.assert_array_equal(pb, [True, False, True, True, True])
 
 
 # ----------------------------------------------------------------------------- resume

@@ -40,7 +40,7 @@ METRIC_FIELDS = (
 INT_FIELDS = ("generation", "best_blocks", "num_unstable")
 # Settings a resumed run may change: they do not alter the evolution's numbers.
 RESUMABLE_KEYS = ("ga.num_generations", "run.checkpoint_every", "run.num_threads",
-                  "run.out_dir", "run.backend")
+                  "run.out_dir", "run.backend", "run.reuse_fitness")
 VERSIONED_PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy", "warp-lang")
 RUN_FILES = ("config.toml", "meta.json", "metrics.csv", "best_genome.json", "population.npz",
              "best_hand.xml")
