@@ -202,7 +202,7 @@ def test_trialset_evaluation_is_one_batch_per_world():
     with Evaluators() as ev:
         real = ev.get(cfg)
         orig = real.worlds
-        real.worlds = lambda *a: calls.append(len(a[0])) or orig(*a)
+        real.worlds = lambda *a, **kw: calls.append(len(a[0])) or orig(*a, **kw)
         for ts in build_trials("angles", cfg, trials=5):
             out, backend = ev.evaluate(genome_of("one_block"), ts)
             assert isinstance(ts, TrialSet) and backend == "mujoco"
