@@ -10,6 +10,9 @@
       worlds x steps over its mean duration of generations 2 and later (0 compiles, 1 still
       warms up, section 13), summed over the workers, with the span of time in which all
       workers were in those generations at once (the sum holds only where they overlap).
+      Worlds are the whole populations' (hands x samples), so with run.reuse_fitness (repeated
+      hands not simulated again) the rate counts the worlds a generation accounts for, not the
+      ones it simulated: compare seconds a generation.
 """
 from __future__ import annotations
 
