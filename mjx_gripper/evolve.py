@@ -14,10 +14,12 @@ equal an uninterrupted run's. Evaluation itself draws no randomness (training sa
 Repeated hands (`run.reuse_fitness`, on by default): in `run` and `run_many`, a child identical
 to a hand of the last generation (each elite's unmutated clone, and clones no variation
 touched: about 30% of a population) takes that hand's outcomes instead of being simulated again
-(`repeated_hands`). On MuJoCo C and MJX on a CPU this is bit-identical to simulating it
-(tests/test_evolve.py); on a GPU, where reruns differ in bits, it keeps an elite's fitness
-rather than redrawing it. The compiling backends pad the remaining worlds to a quarter of the
-population's (`padded_worlds`). `make_step`, the pure step, always simulates every child.
+(`repeated_hands`). On MuJoCo C this is bit-identical to simulating it (tests/test_evolve.py).
+Under MJX and Warp a world's last bits depend on where it sits in the batch (seen on MJX on a
+CPU: benchmarks/NOTES.md section 17), so there the run differs from one that simulates every
+hand as a reordered batch would, and an elite keeps its fitness rather than redrawing it. The
+compiling backends pad the remaining worlds to a quarter of the population's (`padded_worlds`).
+`make_step`, the pure step, always simulates every child.
 """
 
 from __future__ import annotations
@@ -346,8 +348,8 @@ def repeated_hands(children: Genome, previous: Genome) -> np.ndarray:
 
 def _merged(source: np.ndarray, previous: Outcome, fresh: Evaluation | None) -> Evaluation:
     """The whole population's Evaluation: hand i's outcomes are previous[source[i]] where
-    source[i] >= 0, else the next of `fresh`'s (in order). The training samples and the
-    simulation are deterministic on MuJoCo C and MJX on a CPU, so this is what simulating the
+    source[i] >= 0, else the next of `fresh`'s (in order). The training samples are fixed and
+    MuJoCo C's worlds independent of their batch, so there this is what simulating the
     repeated hands again gives, bit for bit."""
     new = source < 0
     fields = []
@@ -374,9 +376,8 @@ def _loop(cfg: Config, rd: RunDir, resume: bool, progress: Callable[[str], None]
     session = RunSession(cfg, rd, resume, evaluator.backend, progress)
     while (population := session.pending()) is not None:
         n = population.active.shape[0]
-        session.complete(evaluator.evaluate(
-            population, samples, pad_to=padded_worlds(n * samples.num_samples,
-                                                      session.full_worlds)) if n else None)
+        pad = padded_worlds(n * samples.num_samples, session.full_worlds)
+        session.complete(evaluator.evaluate(population, samples, pad_to=pad) if n else None)
     return session.finish()
 
 
@@ -459,10 +460,9 @@ def run_many(cfgs: list[Config], run_dirs: list[str | Path] | None = None, resum
                 break
             need = [(s, p) for s, p in live if p.active.shape[0]]  # 0: every hand repeated
             worlds = sum(p.active.shape[0] * s.num_samples for s, p in need)
+            pad = padded_worlds(worlds, sum(s.full_worlds for s, _ in live))
             evals = (evaluate_many(evaluator, [p for _, p in need], [s.cfg for s, _ in need],
-                                   pad_to=padded_worlds(worlds,
-                                                        sum(s.full_worlds for s, _ in live)))
-                     if need else [])
+                                   pad_to=pad) if need else [])
             by_session = {id(s): ev for (s, _), ev in zip(need, evals, strict=True)}
             for session, _ in live:
                 session.complete(by_session.get(id(session)))

@@ -17,9 +17,9 @@ The default grid is small (the medium sphere and capsule, 2 seeds, `DEFAULT_BUDG
 NVIDIA GPU (`CUDA_VISIBLE_DEVICES`), for a machine with several (workers that share a GPU
 take turns on it, which measured slower than one process: `gpu_sharing_note`). `partition`
 balances them by worlds (hands x samples), cutting a large group into pieces of consecutive
-runs. A run's result does not depend on which runs it is batched with
-(tests/test_evolve_batch.py), so the sweep's runs are the same whatever N is (on a backend that
-is bit-reproducible).
+runs. On MuJoCo C a run's result does not depend on which runs it is batched with
+(tests/test_evolve_batch.py), so the sweep's runs are the same whatever N is; under MJX and
+Warp a world's last bits depend on its batch (benchmarks/NOTES.md section 17).
 """
 
 from __future__ import annotations
