@@ -18,7 +18,8 @@
 #   syncg     sync and gmin1 together
 # Then for each RUNSxGENERATIONS:TOLERANCE in EVOLVE (e.g. "1x6:1e-6 1x6:1e-8"),
 # benchmarks/gpu_evolve.py on the large capsule with Warp at that tolerance.
-# Then for each W in SWEEP (e.g. "1 3"), `mjx-gripper sweep` of the capsule's grid share
+# Then for each W in SWEEP (e.g. "1 3"; "1-off" with run.reuse_fitness=false), `mjx-gripper
+# sweep` of the capsule's grid share
 # (3 sizes x SWEEP_SEEDS=10 seeds, 100 x 4 x 4000 steps, SWEEP_GENS=5 generations) with W
 # workers on this one GPU, timed, its lines stamped and summarised (sweep_timing.py: per-worker
 # generation times, steady env-steps/s; NOTES section 14's prediction: up to ~2x with 2-3).
@@ -60,17 +61,18 @@ for spec in $EVOLVE; do  # RUNSxGENERATIONS:TOLERANCE, e.g. "1x5:1e-6 1x5:1e-8"
         4000 run.backend=warp physics.tolerance=${spec#*:} 2>&1 | filter | grep -v warn_overflow \
         | tee -a $OUT/call.log
 done
-for w in $SWEEP; do  # workers on this one GPU, e.g. "1 3": the capsule's grid share, 3 gens
-    [ $(left) -gt 90 ] || { echo "skipped sweep with $w workers: $(left) s left"; continue; }
-    t0=$(date +%s)
+for spec in $SWEEP; do  # W or W-off: W workers on this one GPU; -off: run.reuse_fitness=false
+    w=${spec%-off}; set_reuse=; [ $w != $spec ] && set_reuse="--set run.reuse_fitness=false"
+    [ $(left) -gt 90 ] || { echo "skipped sweep $spec: $(left) s left"; continue; }
+    t0=$(date +%s); rm -rf /tmp/sweep-$spec
     timeout $(( $(left) - 10 )) python3 -m mjx_gripper sweep --objects capsule \
         --sizes large medium small --seeds ${SWEEP_SEEDS:-10} --population 100 \
-        --generations ${SWEEP_GENS:-5} --steps 4000 --backend warp --workers $w \
-        --out /tmp/sweep-$w 2>&1 | filter | grep --line-buffered -v warn_overflow \
-        | python3 benchmarks/sweep_timing.py stamp | tee $OUT/sweep-$w.log | cut -d" " -f2- \
+        --generations ${SWEEP_GENS:-5} --steps 4000 --backend warp --workers $w $set_reuse \
+        --out /tmp/sweep-$spec 2>&1 | filter | grep --line-buffered -v warn_overflow \
+        | python3 benchmarks/sweep_timing.py stamp | tee $OUT/sweep-$spec.log | cut -d" " -f2- \
         | tee -a $OUT/call.log
-    echo "sweep with $w worker(s) on one GPU: $(( $(date +%s) - t0 )) s" | tee -a $OUT/call.log
-    python3 benchmarks/sweep_timing.py summarise $OUT/sweep-$w.log /tmp/sweep-$w $w \
-        $OUT/sweep-$w.json 2>&1 | tee -a $OUT/call.log
+    echo "sweep $spec ($w worker(s) on one GPU): $(( $(date +%s) - t0 )) s" | tee -a $OUT/call.log
+    python3 benchmarks/sweep_timing.py summarise $OUT/sweep-$spec.log /tmp/sweep-$spec $w \
+        $OUT/sweep-$spec.json 2>&1 | tee -a $OUT/call.log
 done
 echo "trace call done after $(( $(date +%s) - start )) s"
