@@ -48,18 +48,17 @@ def shard_worlds(arrays: list[np.ndarray]) -> list[jax.Array]:
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
     n = arrays[0].shape[0]
-    pad = (-n) % len(devices)
-    if pad:
-        arrays = [np.concatenate([a, np.repeat(a[-1:], pad, axis=0)]) for a in arrays]
+    if n % len(devices):
+        arrays = pad_worlds(arrays, n + (-n) % len(devices))
     mesh = Mesh(np.array(devices), ("worlds",))
     sharding = NamedSharding(mesh, PartitionSpec("worlds"))
     return [jax.device_put(a, sharding) for a in arrays]
 
 
 def pad_worlds(arrays: list[np.ndarray], n: int) -> list[np.ndarray]:
-    """The flat world arrays with copies of world 0 appended up to n worlds."""
+    """The flat world arrays with copies of the last world appended up to n worlds."""
     have = np.shape(arrays[0])[0]
-    return [np.concatenate([a, np.repeat(a[:1], n - have, axis=0)]) for a in arrays]
+    return [np.concatenate([a, np.repeat(a[-1:], n - have, axis=0)]) for a in arrays]
 
 
 def world_layout(genomes, samples: Samples, cfg: Config) -> tuple[np.ndarray, ...]:
@@ -147,7 +146,7 @@ class Evaluator:
         world) defaults to this config's palm gap. On MJX with several local
         devices the worlds are sharded over them (padded to a multiple of the device count).
         `pad_to`: on MJX and Warp, which compile one rollout per world count, fewer worlds are
-        padded up to this many (copies of the first, whose results are dropped), so that calls
+        padded up to this many (copies of the last, whose results are dropped), so that calls
         of varying size share a compiled rollout; MuJoCo C runs exactly the W worlds.
         """
         n = np.shape(active)[0]
@@ -178,8 +177,10 @@ class Evaluator:
         from .rollout import warp_data
 
         n = np.shape(arrays[0])[0]
-        if n not in self._warp_data:
-            if len(self._warp_data) >= 4:  # keep the 4 latest sizes' buffers on the device
+        if n in self._warp_data:
+            self._warp_data[n] = self._warp_data.pop(n)  # now the most recently used
+        else:
+            if len(self._warp_data) >= 4:  # keep the 4 last used sizes' buffers on the device
                 del self._warp_data[next(iter(self._warp_data))]
             self._warp_data[n] = warp_data(self._warp, n)
         return [jnp.asarray(a) for a in arrays] + [self._warp_data[n]]

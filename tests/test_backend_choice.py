@@ -37,7 +37,8 @@ def test_named_backend_is_kept(monkeypatch):
 
 
 @pytest.mark.parametrize("backend, platform, expected", [
-    ("mujoco", "cpu", True), ("mjx", "cpu", True),  # tested bit-identical (test_evolve*)
+    ("mujoco", "cpu", True),                        # tested bit-identical (test_evolve*)
+    ("mjx", "cpu", True),                           # reruns of one call (NOTES 16, 17)
     ("warp", "gpu", False), ("mjx", "gpu", False),  # seen on an H100 (benchmarks/NOTES.md)
     ("warp", "cpu", None),                          # not measured
 ])

@@ -154,7 +154,7 @@ def test_padded_worlds_compiles_at_most_four_sizes():
     assert evolve.padded_worlds(0, 400) == 0
     a, b = np.arange(6).reshape(3, 2), np.array([True, False, True])
     pa, pb = pad_worlds([a, b], 5)
-    np.testing.assert_array_equal(pa, [[0, 1], [2, 3], [4, 5], [0, 1], [0, 1]])
+    np.testing.assert_array_equal(pa, [[0, 1], [2, 3], [4, 5], [4, 5], [4, 5]])
     np.testing.assert_array_equal(pb, [True, False, True, True, True])
 
 
