@@ -16,6 +16,7 @@
 #   sync      the host waits for each Warp graph to finish before launching what follows (SYNC=1)
 #   gmin1     XLA puts even single kernels into command buffers (xla_gpu_graph_min_graph_size=1)
 #   syncg     sync and gmin1 together
+#   itN       physics.iterations=N (the Newton cap, default 50; NOTES section 18)
 # Then for each RUNSxGENERATIONS:TOLERANCE in EVOLVE (e.g. "1x6:1e-6 1x6:1e-8"),
 # benchmarks/gpu_evolve.py on the large capsule with Warp at that tolerance.
 # Then for each W in SWEEP (e.g. "1 3"; "1-off" with run.reuse_fitness=false), `mjx-gripper
@@ -23,6 +24,7 @@
 # (3 sizes x SWEEP_SEEDS=10 seeds, 100 x 4 x 4000 steps, SWEEP_GENS=5 generations) with W
 # workers on this one GPU, timed, its lines stamped and summarised (sweep_timing.py: per-worker
 # generation times, steady env-steps/s; NOTES section 14's prediction: up to ~2x with 2-3).
+# SWEEP_SET (space-separated KEY=VALUE) adds --set overrides to every sweep.
 # LIMIT (s, default 540) bounds the call; a step starts only with over 60 s left. Results to $OUT.
 start=$(date +%s)
 left() { echo $(( ${LIMIT:-540} - ($(date +%s) - start) )); }
@@ -49,6 +51,7 @@ for v in ${VARIANTS-base unroll10 nocb fused}; do
         tol6) export SET=physics.tolerance=1e-6 ;; sync) export SYNC=1 ;;
         gmin1) export XLA_FLAGS=--xla_gpu_graph_min_graph_size=1 ;;
         syncg) export SYNC=1 XLA_FLAGS=--xla_gpu_graph_min_graph_size=1 ;;
+        it[0-9]*) export SET=physics.iterations=${v#it} ;;
     esac
     timeout $(( $(left) - 10 )) python3 benchmarks/rollout_trace.py $OUT $v ${WORLDS:-400,16000} \
         ${STEPS:-1000} $modes 2>&1 | filter | tee -a $OUT/call.log
@@ -63,11 +66,12 @@ for spec in $EVOLVE; do  # RUNSxGENERATIONS:TOLERANCE, e.g. "1x5:1e-6 1x5:1e-8"
 done
 for spec in $SWEEP; do  # W or W-off: W workers on this one GPU; -off: run.reuse_fitness=false
     w=${spec%-off}; set_reuse=; [ $w != $spec ] && set_reuse="--set run.reuse_fitness=false"
+    for kv in $SWEEP_SET; do set_reuse="$set_reuse --set $kv"; done  # e.g. physics.iterations=8
     [ $(left) -gt 90 ] || { echo "skipped sweep $spec: $(left) s left"; continue; }
     t0=$(date +%s); rm -rf /tmp/sweep-$spec
     timeout $(( $(left) - 10 )) python3 -m mjx_gripper sweep --objects capsule \
         --sizes large medium small --seeds ${SWEEP_SEEDS:-10} --population 100 \
-        --generations ${SWEEP_GENS:-5} --steps 4000 --backend warp --workers $w $set_reuse \
+        --generations ${SWEEP_GENS:-5} --steps 4000 --backend warp --workers $w $set_reuse --no-report \
         --out /tmp/sweep-$spec 2>&1 | filter | grep --line-buffered -v warn_overflow \
         | python3 benchmarks/sweep_timing.py stamp | tee $OUT/sweep-$spec.log | cut -d" " -f2- \
         | tee -a $OUT/call.log

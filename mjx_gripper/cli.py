@@ -304,6 +304,9 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
                    help="evolve in N processes, one per visible NVIDIA GPU "
                         "(CUDA_VISIBLE_DEVICES), the runs balanced by worlds (default 1: this "
                         "process); more workers than GPUs share them and run slower")
+    p.add_argument("--no-report", dest="report", action="store_false",
+                   help="evolve only; write the report later with `mjx-gripper report --sweep "
+                        "DIR`")
 
 
 @command("sweep", "evolve every object x size x seed into one sweep directory, then report",
@@ -335,14 +338,15 @@ def sweep_command(args: argparse.Namespace) -> int:
     try:
         result = run_sweep(args.objects, args.sizes, seeds, overrides, args.out, args.backend,
                            args.config, robustness_trials=args.robustness, progress=say,
-                           workers=args.workers)
+                           workers=args.workers, report=args.report)
     except (SweepError, RunDirError) as e:
         return fail(prog, str(e))
     except KeyboardInterrupt:
         print(f"\ninterrupted; the same command continues the sweep in {args.out}",
               file=sys.stderr)
         return 130
-    say(f"wrote {result.report}")
+    say(f"wrote {result.report}" if result.report else
+        f"evolved into {args.out}; report: mjx-gripper report --sweep {args.out}")
     return 0
 
 

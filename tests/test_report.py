@@ -125,10 +125,12 @@ def test_cli_sweep_and_report(tmp_path, capsys):
     out = tmp_path / "sw"
     code = main(["sweep", "--objects", "sphere", "--sizes", "medium", "--seeds", "1",
                  "--generations", "2", "--population", "10", "--steps", "400",
-                 "--set", "ga.elite_fraction=0.2", "--backend", "mujoco", "--out", str(out)])
+                 "--set", "ga.elite_fraction=0.2", "--backend", "mujoco", "--out", str(out),
+                 "--no-report"])
     assert code == 0
-    assert (out / "report.md").exists() and (out / "sphere-medium" / "seed-0").is_dir()
-    (out / "report.md").unlink()
+    assert (out / "sphere-medium" / "seed-0" / "best_genome.json").exists()
+    assert not (out / "report.md").exists()  # --no-report: evolve only, and say how to report
+    assert f"mjx-gripper report --sweep {out}" in capsys.readouterr().out
     assert main(["report", "--sweep", str(out), "--backend", "mujoco"]) == 0
     assert (out / "report.md").exists()
     assert "report.md" in capsys.readouterr().out
