@@ -1,6 +1,6 @@
 """How many Newton iterations a step needs, per world and per batch (MuJoCo C, CPU).
 
-Usage: python benchmarks/niter_study.py OUTDIR [WORLDS] [SHAPE] [SIZE]
+Usage: python benchmarks/niter_study.py OUTDIR [WORLDS] [SHAPE] [SIZE] [KEY=VALUE,...]
 
 A batched GPU solver (MuJoCo Warp, MJX) iterates until the batch's slowest world converges, so a
 batch step costs about max-over-worlds iterations while MuJoCo C pays each world's own. This
@@ -25,7 +25,8 @@ out = Path(sys.argv[1])
 n = int(sys.argv[2]) if len(sys.argv) > 2 else 100
 shape = sys.argv[3] if len(sys.argv) > 3 else "capsule"
 size = sys.argv[4] if len(sys.argv) > 4 else "large"
-cfg = load_config(overrides={"object.shape": shape, "object.size": size})
+extra = dict(kv.split("=", 1) for kv in sys.argv[5].split(",") if kv) if len(sys.argv) > 5 else {}
+cfg = load_config(overrides={**extra, "object.shape": shape, "object.size": size})
 roll = MujocoRollout(cfg)
 active, length, height, angle, offset, scale, gap = bench_worlds(cfg, n)
 models = [roll.hand_model(active[i], length[i], height[i], scale[i]) for i in range(n)]
@@ -43,7 +44,7 @@ for k in range(len(record)):
             niter[k * sub + j, i] = d.solver_niter[0]
 mean, peak = niter.mean(1), niter.max(1)
 result = {
-    "shape": shape, "size": size, "worlds": n, "steps": int(niter.shape[0]), "cap": cap,
+    "shape": shape, "size": size, "overrides": extra, "worlds": n, "steps": int(niter.shape[0]), "cap": cap,
     "mean_niter": float(niter.mean()),
     "mean_of_batch_max": float(peak.mean()),
     "batch_max_over_mean": float(peak.mean() / max(niter.mean(), 1e-9)),
@@ -63,4 +64,4 @@ for cut in (10, 20):
     result[f"world_steps_over_{cut}"] = float((niter > cut).mean())
 print(json.dumps(result, indent=1))
 out.mkdir(parents=True, exist_ok=True)
-(out / f"niter-{shape}-{size}-{n}.json").write_text(json.dumps(result, indent=1))
+(out / f"niter-{shape}-{size}-{n}{'-dt' + extra['world.timestep'] if 'world.timestep' in extra else ''}.json").write_text(json.dumps(result, indent=1))
