@@ -25,7 +25,8 @@ out = Path(sys.argv[1])
 n = int(sys.argv[2]) if len(sys.argv) > 2 else 100
 shape = sys.argv[3] if len(sys.argv) > 3 else "capsule"
 size = sys.argv[4] if len(sys.argv) > 4 else "large"
-extra = dict(kv.split("=", 1) for kv in sys.argv[5].split(",") if kv) if len(sys.argv) > 5 else {}
+extra = dict(kv.split("=", 1) for kv in (sys.argv[5] if len(sys.argv) > 5 else "").split(",")
+             if kv)
 cfg = load_config(overrides={**extra, "object.shape": shape, "object.size": size})
 roll = MujocoRollout(cfg)
 active, length, height, angle, offset, scale, gap = bench_worlds(cfg, n)
@@ -44,7 +45,8 @@ for k in range(len(record)):
             niter[k * sub + j, i] = d.solver_niter[0]
 mean, peak = niter.mean(1), niter.max(1)
 result = {
-    "shape": shape, "size": size, "overrides": extra, "worlds": n, "steps": int(niter.shape[0]), "cap": cap,
+    "shape": shape, "size": size, "overrides": extra, "worlds": n,
+    "steps": int(niter.shape[0]), "cap": cap,
     "mean_niter": float(niter.mean()),
     "mean_of_batch_max": float(peak.mean()),
     "batch_max_over_mean": float(peak.mean() / max(niter.mean(), 1e-9)),
@@ -64,4 +66,5 @@ for cut in (10, 20):
     result[f"world_steps_over_{cut}"] = float((niter > cut).mean())
 print(json.dumps(result, indent=1))
 out.mkdir(parents=True, exist_ok=True)
-(out / f"niter-{shape}-{size}-{n}{'-dt' + extra['world.timestep'] if 'world.timestep' in extra else ''}.json").write_text(json.dumps(result, indent=1))
+tag = f"-dt{extra['world.timestep']}" if "world.timestep" in extra else ""
+(out / f"niter-{shape}-{size}-{n}{tag}.json").write_text(json.dumps(result, indent=1))
