@@ -65,14 +65,14 @@ for spec in $EVOLVE; do  # RUNSxGENERATIONS:TOLERANCE, e.g. "1x5:1e-6 1x5:1e-8"
         | tee -a $OUT/call.log
 done
 for spec in $SWEEP; do  # W or W-off: W workers on this one GPU; -off: run.reuse_fitness=false
-    w=${spec%-off}; set_reuse=; [ $w != $spec ] && set_reuse="--set run.reuse_fitness=false"
-    for kv in $SWEEP_SET; do set_reuse="$set_reuse --set $kv"; done  # e.g. physics.iterations=8
+    w=${spec%-off}; sets=; [ $w != $spec ] && sets="--set run.reuse_fitness=false"
+    for kv in $SWEEP_SET; do sets="$sets --set $kv"; done  # e.g. physics.iterations=8
     [ $(left) -gt 90 ] || { echo "skipped sweep $spec: $(left) s left"; continue; }
     t0=$(date +%s); rm -rf /tmp/sweep-$spec
     timeout $(( $(left) - 10 )) python3 -m mjx_gripper sweep --objects capsule \
         --sizes large medium small --seeds ${SWEEP_SEEDS:-10} --population 100 \
-        --generations ${SWEEP_GENS:-5} --steps 4000 --backend warp --workers $w $set_reuse --no-report \
-        --out /tmp/sweep-$spec 2>&1 | filter | grep --line-buffered -v warn_overflow \
+        --generations ${SWEEP_GENS:-5} --steps 4000 --backend warp --workers $w $sets \
+        --no-report --out /tmp/sweep-$spec 2>&1 | filter | grep --line-buffered -v warn_overflow \
         | python3 benchmarks/sweep_timing.py stamp | tee $OUT/sweep-$spec.log | cut -d" " -f2- \
         | tee -a $OUT/call.log
     echo "sweep $spec ($w worker(s) on one GPU): $(( $(date +%s) - t0 )) s" | tee -a $OUT/call.log

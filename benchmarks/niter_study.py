@@ -66,5 +66,5 @@ for cut in (10, 20):
     result[f"world_steps_over_{cut}"] = float((niter > cut).mean())
 print(json.dumps(result, indent=1))
 out.mkdir(parents=True, exist_ok=True)
-tag = f"-dt{extra['world.timestep']}" if "world.timestep" in extra else ""
+tag = "".join(f"-{key.rsplit('.', 1)[-1]}{value}" for key, value in extra.items())
 (out / f"niter-{shape}-{size}-{n}{tag}.json").write_text(json.dumps(result, indent=1))
