@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 
 from mjx_gripper.bench import bench_worlds
+from mjx_gripper.cli import parse_sets
 from mjx_gripper.config import load_config
 from mjx_gripper.mujoco_c import MujocoRollout, restore_period
 
@@ -25,8 +26,7 @@ out = Path(sys.argv[1])
 n = int(sys.argv[2]) if len(sys.argv) > 2 else 100
 shape = sys.argv[3] if len(sys.argv) > 3 else "capsule"
 size = sys.argv[4] if len(sys.argv) > 4 else "large"
-extra = dict(kv.split("=", 1) for kv in (sys.argv[5] if len(sys.argv) > 5 else "").split(",")
-             if kv)
+extra = parse_sets([kv for kv in (sys.argv[5] if len(sys.argv) > 5 else "").split(",") if kv])
 cfg = load_config(overrides={**extra, "object.shape": shape, "object.size": size})
 roll = MujocoRollout(cfg)
 active, length, height, angle, offset, scale, gap = bench_worlds(cfg, n)
