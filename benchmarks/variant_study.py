@@ -4,7 +4,8 @@ Each variant is a set of config overrides. For each, the reference hands in thei
 samples and 200 random hands per shape (medium, the four training angles) are simulated;
 the script prints the reference mismatches, unstable counts, hold rates and per-hand class
 agreement with the baseline (no overrides).
-Usage: python benchmarks/variant_study.py "physics.iterations=10,physics.ls_iterations=10" ...
+Usage: python benchmarks/variant_study.py [--config PATH] [--n N] "KEY=VALUE,KEY=VALUE" ...
+(--config: the base profile, default configs/default.toml; --n: random hands per shape, 200)
 """
 import json
 import sys
@@ -26,12 +27,12 @@ def parse(variant: str) -> dict:
     return dict(kv.split("=", 1) for kv in variant.split(",") if kv)
 
 
-def study(overrides: dict, n: int = 200):
+def study(overrides: dict, n: int = 200, config=None):
     bad, hold, unstable, classes = [], {}, {}, {}
     for h in load_reference_hands().values():
         for e in h.expect:
-            cfg = load_config(overrides={**overrides, "object.shape": e.shape,
-                                         "object.size": e.size})
+            cfg = load_config(config, overrides={**overrides, "object.shape": e.shape,
+                                                 "object.size": e.size})
             k = len(e.angles)
             o = MujocoRollout(cfg)(np.stack([h.active] * k), np.stack([h.length] * k),
                                    np.stack([h.height] * k), np.deg2rad(e.angles),
@@ -41,7 +42,7 @@ def study(overrides: dict, n: int = 200):
                 if not (got == e.outcome or (e.outcome == "lifts" and c > 0)):
                     bad.append(f"{h.name}/{e.shape}/{e.size}/{a:g}: {got}")
     for shape in SHAPES:
-        cfg = load_config(overrides={**overrides, "object.shape": shape})
+        cfg = load_config(config, overrides={**overrides, "object.shape": shape})
         o = MujocoRollout(cfg)(*bench_worlds(cfg, n, seed=5))
         classes[shape] = classify(o, cfg)
         hold[shape] = float(np.mean(classes[shape] == 2))
@@ -50,12 +51,20 @@ def study(overrides: dict, n: int = 200):
 
 
 def main():
-    variants = [""] + sys.argv[1:]
+    args, config, n = sys.argv[1:], None, 200
+    while args and args[0] in ("--config", "--n"):
+        if args[0] == "--config":
+            config = args[1]
+        else:
+            n = int(args[1])
+        args = args[2:]
+    variants = [""] + args
     base = None
     for v in variants:
         t = time.time()
-        bad, hold, unstable, classes = study(parse(v))
-        line = {"variant": v or "baseline", "seconds": round(time.time() - t),
+        bad, hold, unstable, classes = study(parse(v), n, config)
+        line = {"config": config or "configs/default.toml", "variant": v or "baseline",
+                "seconds": round(time.time() - t),
                 "reference_mismatches": bad, "unstable": unstable, "hold_rate": hold}
         if base is None:
             base = classes

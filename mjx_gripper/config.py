@@ -20,6 +20,8 @@ SHAPES = ("capsule", "cylinder", "box", "sphere")
 SIZES = ("small", "medium", "large")
 BACKENDS = ("auto", "mjx", "warp", "mujoco")
 CONES = ("pyramidal", "elliptic")
+CONTACT_MODELS = ("coulomb", "ode_slip")
+GAP_RULES = ("width", "fixed")
 SOLVERS = ("Newton", "CG")
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
@@ -51,6 +53,8 @@ class WorldConfig:
     object_mass: float = 0.0152  # kg
     gap_factor: float = 1.6  # ours: palm underside starts gap_factor x object width above its top
     gap_min: float = 0.06  # ours: m, the gap is at least this
+    gap_rule: str = "width"  # ours: "width" (gap_factor x width, at least gap_min) or "fixed"
+    gap_fixed: float = 0.0825  # ours: m, the gap under gap_rule "fixed" (one mid-size block)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,6 +88,12 @@ class PhysicsConfig:
     joint_damping: float = 0.002  # N m s/rad on each hinge: ODE's angular damping stand-in
     armature: float = 1e-5  # kg m^2 on each hinge, numerical stiffening
     servo_kv: float = 0.5  # N m s/rad, velocity servo gain (ODE motor: target speed, capped torque)
+    # The thesis's ODE world (configs/thesis.toml; derivations in docs/physics.md, code in ode.py)
+    contact_model: str = "coulomb"  # or "ode_slip": unbounded friction with force-dependent slip
+    slip: float = 150.0  # m/(s N), ode_slip: tangential slip speed per newton of friction force
+    soft_cfm: float = 1e-5  # s/kg, ode_slip: ODE's contact constraint force mixing
+    linear_damping: float = 0.0  # 1/s, every body's linear velocity decays at this rate (ODE)
+    angular_damping: float = 0.0  # 1/s, every body's angular velocity decays at this rate (ODE)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -326,7 +336,18 @@ def validate(cfg: Config) -> None:
            f"world.block_joint_range = {list(w.block_joint_range)}: must be [<=0, positive] deg")
     _check(w.gap_factor >= 0, f"world.gap_factor = {w.gap_factor}: must be >= 0")
     _check(w.gap_min >= 0, f"world.gap_min = {w.gap_min}: must be >= 0")
+    _choice("world.gap_rule", w.gap_rule, GAP_RULES)
+    _check(w.gap_fixed >= 0, f"world.gap_fixed = {w.gap_fixed}: must be >= 0")
     _choice("physics.cone", p.cone, CONES)
+    _choice("physics.contact_model", p.contact_model, CONTACT_MODELS)
+    _check(p.contact_model != "ode_slip" or p.cone == "elliptic",
+           f"physics.cone = {p.cone!r}: physics.contact_model = 'ode_slip' needs the elliptic "
+           "cone (its friction softness is set through impratio)")
+    for name in ("slip", "soft_cfm"):
+        _positive(f"physics.{name}", getattr(p, name))
+    for name in ("linear_damping", "angular_damping"):
+        _check(getattr(p, name) >= 0,
+               f"physics.{name} = {getattr(p, name)!r}: must be >= 0 (1/s)")
     _choice("physics.solver", p.solver, SOLVERS)
     _check(p.condim in (3, 4, 6), f"physics.condim = {p.condim}: expected one of 3, 4, 6")
     for name in ("friction", "impratio", "tolerance"):

@@ -13,6 +13,9 @@ a genome only changes:
 - `actuator_gear` (0 for an inactive block: no torque, no implicit servo damping);
 - `pair_margin` of the block's pairs: -1 m for an inactive block, so its contacts are never
   active (a contact counts only where distance < margin);
+- `dof_damping`: the thesis profile's world damping of the hinges, the slide and the object
+  (`ode.dof_damping`; equal to the compiled model's where `physics.linear_damping` and
+  `angular_damping` are 0);
 - the derived fields MuJoCo computes at compile time from masses and geometry
   (`body_subtreemass`, `body_invweight0`, `dof_invweight0`), recomputed here in JAX
   (`set_const`): without them contact and limit softness would belong to the superset, not to
@@ -38,6 +41,7 @@ import numpy as np
 from mujoco import mjx
 
 from .config import Config
+from .ode import dof_damping
 from .scene import SceneIndex
 from .types import MAX_DEPTH, N_SLOTS
 
@@ -48,7 +52,7 @@ OFF_MARGIN = -1.0  # m, pair margin of an inactive block: never in contact
 
 GENOME_FIELDS = (
     "body_pos", "body_mass", "body_inertia", "body_ipos", "geom_size", "geom_pos",
-    "geom_rbound", "geom_aabb", "actuator_gear", "pair_margin",
+    "geom_rbound", "geom_aabb", "actuator_gear", "pair_margin", "dof_damping",
 )
 DERIVED_FIELDS = ("body_subtreemass", "body_invweight0", "dof_invweight0")
 OBJECT_FIELDS = ("geom_size", "geom_rbound", "geom_aabb", "body_inertia")
@@ -196,12 +200,32 @@ def set_const(m: mjx.Model) -> mjx.Model:
     return m.replace(body_subtreemass=sub, body_invweight0=bw, dof_invweight0=dofw)
 
 
+def damping_fields(xp, fields: dict[str, Any], active, length, height, cfg: Config,
+                   idx: SceneIndex) -> dict[str, Any]:
+    """`fields` with `dof_damping` holding the world damping (ode.py) of this hand and of the
+    object at its scaled inertia (`physics.linear_damping`, `angular_damping`; 0 = none)."""
+    out = dict(fields)
+    out["dof_damping"] = dof_damping(
+        xp, fields["dof_damping"], cfg, object_dof=idx.object_dof,
+        object_inertia=fields["body_inertia"][idx.object_body], slide_dof=idx.slide_dof,
+        block_dof=idx.block_dof.reshape(-1), active=xp.reshape(active, (-1,)),
+        length=xp.reshape(length, (-1,)), height=xp.reshape(height, (-1,)))
+    return out
+
+
+def genome_model_fields(xp, base: dict[str, Any], active, length, height, scale, cfg: Config,
+                        idx: SceneIndex) -> dict[str, Any]:
+    """Every GENOME_FIELDS entry for one hand and object scale (the derived fields excepted)."""
+    fields = {**base, **hand_fields(xp, base, active, length, height, cfg, idx)}
+    fields = object_fields(xp, fields, scale, idx)
+    return damping_fields(xp, fields, active, length, height, cfg, idx)
+
+
 def apply_genome(m: mjx.Model, active, length, height, scale, cfg: Config,
                  idx: SceneIndex) -> mjx.Model:
     """The superset MJX model with one hand (and an object scale) applied; vmap-able."""
     base = {f: getattr(m, f) for f in GENOME_FIELDS}
-    fields = hand_fields(jnp, base, active, length, height, cfg, idx)
-    fields = object_fields(jnp, fields, scale, idx)
+    fields = genome_model_fields(jnp, base, active, length, height, scale, cfg, idx)
     return set_const(m.replace(**fields))
 
 
@@ -219,9 +243,9 @@ def apply_genome_c(m: mujoco.MjModel, active, length, height, scale, cfg: Config
     """A new MjModel for one hand: same fields as `apply_genome`, then `mj_setConst`."""
     hand = copy.copy(m)  # an independent MjModel (mj_copyModel)
     base = {f: np.array(getattr(m, f)) for f in GENOME_FIELDS}
-    fields = hand_fields(np, base, np.asarray(active, bool), np.asarray(length, np.float64),
-                         np.asarray(height, np.float64), cfg, idx)
-    fields = object_fields(np, fields, float(scale), idx)
+    fields = genome_model_fields(np, base, np.asarray(active, bool),
+                                 np.asarray(length, np.float64),
+                                 np.asarray(height, np.float64), float(scale), cfg, idx)
     for name, value in fields.items():
         getattr(hand, name)[...] = value
     mujoco.mj_setConst(hand, mujoco.MjData(hand))

@@ -73,12 +73,13 @@ def build_model_c(cfg: Config) -> tuple[mujoco.MjModel, SceneIndex]:
 
 def build_hand_model_c(cfg: Config, active, length, height) -> tuple[mujoco.MjModel, SceneIndex]:
     """A model of only the hand's active blocks, with touch sensors (the inertness reference)."""
-    from .scene import _index
+    from .scene import _index, with_world_damping
 
     spec = build_spec(cfg, (active, length, height))
     _add_touch_sensors(spec, np.asarray(active, bool))
     m = spec.compile()
-    return m, _index(m, cfg, cfg.object.size)
+    idx = _index(m, cfg, cfg.object.size)
+    return with_world_damping(m, cfg, idx, active, length, height), idx
 
 
 def restore_period(m: mujoco.MjModel, d: mujoco.MjData, record: list, period: int,

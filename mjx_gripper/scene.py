@@ -12,7 +12,9 @@ A deeper block hinges at the end of its parent.
 
 Collisions: every geom has contype = conaffinity = 0 and MuJoCo tests only the explicit `<pair>`s
 listed in `SceneIndex` (object-ground, object-palm, object-block, block-ground; finger-finger
-only if configured), so MJX's fixed contact count stays small (docs/physics.md).
+only if configured), so MJX's fixed contact count stays small (docs/physics.md). Under
+`physics.contact_model = "ode_slip"` (the thesis profile) every pair's impedance and friction
+reference, and the impratio, are derived from ODE's slip and soft CFM (`ode.py`).
 
 The cylinder object is a convex 16-gon prism mesh: MJX's JAX backend has no cylinder-box
 collision (NOTES-MJX.md). The palm's collision proxy is a 12-gon prism mesh for the same reason;
@@ -81,14 +83,22 @@ def object_top(xp, shape: str, half_sizes, angle):
 def palm_gap(cfg: Config) -> float:
     """Gap between the palm's underside and the object's top at the start, m (ours).
 
-    The rule (docs/physics.md): gap = max(gap_min, gap_factor x object width), the same in
-    every sample: the palm starts that far above the top of the object *in its sample pose*.
-    With gap_factor 1.6, a large sphere is reachable only by three-block fingers, a medium one
-    best by mixed two- and three-block fingers and a small one by shorter fingers, the
-    morphologies the thesis evolved (15, 12 and 8 blocks).
+    The same in every sample: the palm starts that far above the top of the object *in its
+    sample pose*. Two rules (`world.gap_rule`, docs/physics.md):
+    - "width": gap = max(gap_min, gap_factor x object width). With gap_factor 1.6, a large
+      sphere is reachable only by three-block fingers, a medium one best by mixed two- and
+      three-block fingers and a small one by shorter fingers, the morphologies the thesis
+      evolved (15, 12 and 8 blocks): the rule was chosen with the thesis's answer in view.
+    - "fixed": gap = gap_fixed for every shape and size, a rule that knows no answer.
     """
-    width = object_width(cfg.object.shape, cfg.object.size)
-    return max(cfg.world.gap_min, cfg.world.gap_factor * width)
+    return _gap(cfg, object_width(cfg.object.shape, cfg.object.size))
+
+
+def _gap(cfg: Config, width: float) -> float:
+    w = cfg.world
+    if w.gap_rule == "fixed":
+        return w.gap_fixed
+    return max(w.gap_min, w.gap_factor * width)
 
 
 def compiled_size(cfg: Config) -> str:
@@ -110,8 +120,7 @@ def palm_start_height(cfg: Config) -> float:
     `controller.slide_start`, so the palm is `palm_gap` above the object's top in its pose."""
     size = compiled_size(cfg)
     h = object_half_sizes(cfg.object.shape, size)
-    gap = max(cfg.world.gap_min, cfg.world.gap_factor * 2 * h[0])
-    return float(object_top(np, cfg.object.shape, h, np.float64(0.0))) + gap
+    return float(object_top(np, cfg.object.shape, h, np.float64(0.0))) + _gap(cfg, 2 * h[0])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -293,7 +302,27 @@ def build_spec(cfg: Config, hand=None) -> mujoco.MjSpec:
             for d2 in range(MAX_DEPTH):
                 if present[t, d2]:
                     pair(f"finger_{s}_{d1}_{t}_{d2}", f"block_{s}_{d1}", f"block_{t}_{d2}")
+    if p.contact_model == "ode_slip":
+        _ode_slip_pairs(spec, cfg)
     return spec
+
+
+def _ode_slip_pairs(spec: mujoco.MjSpec, cfg: Config) -> None:
+    """Sets every pair's impedance and friction reference, and the impratio, so that its
+    contacts behave as ODE's soft-CFM, force-dependent-slip contacts (ode.py). A pair's
+    approximate inverse mass comes from this spec compiled as it is (the superset's blocks at
+    their largest size, a hand model's at the hand's sizes)."""
+    from .ode import pair_inv_weight, slip_pair_params
+
+    m = spec.compile()
+    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_PAIR, pair.name) for pair in spec.pairs]
+    d, impratio, solreffriction = slip_pair_params(
+        np.array([pair_inv_weight(m, i) for i in ids]), cfg)
+    _, _, width, mid, power = cfg.physics.solimp
+    for pair, di, ref in zip(spec.pairs, d, solreffriction, strict=True):
+        pair.solimp = [di, di, width, mid, power]
+        pair.solreffriction = list(ref)
+    spec.option.impratio = impratio
 
 
 def object_size(cfg: Config, hand=None) -> str:
@@ -313,7 +342,24 @@ def build_hand_model(cfg: Config, active, length, height) -> tuple[mujoco.MjMode
     """A model holding only the hand's active blocks (no parked ones); indices of absent
     blocks are -1."""
     m = build_spec(cfg, (active, length, height)).compile()
-    return m, _index(m, cfg, cfg.object.size)
+    idx = _index(m, cfg, cfg.object.size)
+    return with_world_damping(m, cfg, idx, active, length, height), idx
+
+
+def with_world_damping(m: mujoco.MjModel, cfg: Config, idx: SceneIndex, active, length,
+                       height) -> mujoco.MjModel:
+    """A hand-only model `m` with `physics.linear_damping` / `angular_damping` put on its
+    joints (ode.py; the superset gets the same numbers per genome in `model.py`)."""
+    from .ode import dof_damping
+
+    present = np.asarray(active, bool)
+    m.dof_damping[:] = dof_damping(
+        np, np.array(m.dof_damping), cfg, object_dof=idx.object_dof,
+        object_inertia=m.body_inertia[idx.object_body], slide_dof=idx.slide_dof,
+        block_dof=idx.block_dof[present], active=np.ones(int(present.sum())),
+        length=np.asarray(length, np.float64)[present],
+        height=np.asarray(height, np.float64)[present])
+    return m
 
 
 def _index(m: mujoco.MjModel, cfg: Config, size: str) -> SceneIndex:

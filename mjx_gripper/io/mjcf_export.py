@@ -5,6 +5,9 @@ sizes: the same numbers `model.hand_fields` writes into the batched superset (ge
 (h/2, w/2, l/2) at (-h/2, 0, -l/2) in the block's frame, a child block hinged at
 (0, 0, -parent length)). The object is placed in training sample 0's pose, and a keyframe "start"
 holds the script's start configuration (palm hinges open, slide at sample 0's start height).
+The thesis profile's world damping (`physics.linear_damping`, `angular_damping`) is put on the
+compiled model's dofs (`scene.with_world_damping`: the object's free joint needs one value per
+dof, which MJCF cannot say) and is not in the file; its contact parameters are.
 """
 
 from __future__ import annotations
