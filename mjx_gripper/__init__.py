@@ -14,6 +14,7 @@ _EXPORTS = {
     "Config": "config", "ConfigError": "config", "load_config": "config",
     "Genome": "genome", "random_population": "genome", "describe": "genome",
     "Samples": "samples", "training_samples": "samples", "make_samples": "samples",
+    "fitness_samples": "samples",
     "Evaluator": "evaluation", "Evaluation": "evaluation",
     "Outcome": "fitness", "classify": "fitness",
     "EvolutionState": "evolve", "run": "evolve", "run_many": "evolve",

@@ -192,7 +192,8 @@ def evolve_command(args: argparse.Namespace) -> int:
         say(evolve.not_reproducible_note(evaluator.backend))
     say(f"object {cfg.object.size} {cfg.object.shape}, seed {cfg.run.seed}: "
         f"{ga.population_size} hands x {num_samples} sample{'s' if num_samples > 1 else ''} x "
-        f"{ga.num_generations} generations, {cfg.world.num_steps} steps per sample")
+        + (f"{cfg.fitness.replicas} noisy replicas x " if cfg.fitness.replicas > 1 else "")
+        + f"{ga.num_generations} generations, {cfg.world.num_steps} steps per sample")
     say(f"run dir {run_dir}")
     hint = thesis_scale_hint(cfg)
     if hint:

@@ -121,6 +121,10 @@ class FitnessConfig:
     lifted_height: float = 0.02  # m, max height gain that counts as 'lifted' (ours)
     held_height: float = 0.02  # m, final height gain that counts as 'held' (ours)
     unstable_fitness: float = -1000.0  # fitness of a sample whose simulation blew up
+    replicas: int = 1  # ours: K noisy replicas per training sample, fitness their mean; 1 =
+    # the thesis's single noise-free trial (samples.fitness_samples: noise drawn once per run)
+    replica_angle_noise: float = 1.0  # deg, a replica's rotation about x is U(0, this) (thesis)
+    replica_offset_noise: float = 0.001  # m, its horizontal offset is U(0, this) (thesis)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -360,6 +364,11 @@ def validate(cfg: Config) -> None:
         _positive(f"controller.{name}", getattr(c, name))
     _check(c.lift_delay >= 0, f"controller.lift_delay = {c.lift_delay}: must be >= 0")
     _positive("fitness.ground_tolerance", f.ground_tolerance)
+    _check(f.replicas >= 1, f"fitness.replicas = {f.replicas}: must be an integer >= 1")
+    _check(f.replica_angle_noise >= 0,
+           f"fitness.replica_angle_noise = {f.replica_angle_noise}: must be >= 0 (deg)")
+    _check(f.replica_offset_noise >= 0,
+           f"fitness.replica_offset_noise = {f.replica_offset_noise}: must be >= 0 (m)")
     _check(g.population_size >= 2, f"ga.population_size = {g.population_size}: must be >= 2")
     _check(g.num_generations >= 1, f"ga.num_generations = {g.num_generations}: must be >= 1")
     _check(0 < g.elite_fraction <= 1,

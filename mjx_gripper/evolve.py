@@ -9,7 +9,9 @@ files (io/run_dir.py).
 Keys: root = jax.random.key(seed); generation g uses fold_in(root, g) (generation 0: the random
 population; g >= 1: the variation). A resumed run therefore needs only the seed and the
 checkpoint's generation, and replays the same bits: its metrics (all but `seconds`) and best hand
-equal an uninterrupted run's. Evaluation itself draws no randomness (training samples are fixed).
+equal an uninterrupted run's. Evaluation itself draws no randomness: a hand's fitness is the mean
+over `samples.fitness_samples(cfg)`, the training samples (`fitness.replicas = 1`, the thesis) or
+K noisy replicas of each, drawn once per run from the seed, so fixed for the whole run too.
 
 Repeated hands (`run.reuse_fitness`, on by default): in `run` and `run_many`, a child identical
 to a hand of the last generation (each elite's unmutated clone, and clones no variation
@@ -49,7 +51,7 @@ from mjx_gripper.io.run_dir import (
 )
 from mjx_gripper.operators import next_population
 from mjx_gripper.plots import run_title, save_fitness_plot
-from mjx_gripper.samples import training_samples
+from mjx_gripper.samples import fitness_samples, without_replicas
 from mjx_gripper.types import Key, Metrics
 
 SIMULATION_SECTIONS = ("world", "object", "physics", "controller", "fitness")
@@ -233,7 +235,8 @@ def run(cfg: Config, run_dir: str | Path | None = None, resume: bool = False,
     check_run_dir(rd, cfg, resume, info)
     own_evaluator = evaluator is None
     evaluator = Evaluator(cfg) if own_evaluator else evaluator
-    if any(getattr(evaluator.cfg, s) != getattr(cfg, s) for s in SIMULATION_SECTIONS):
+    world, own = without_replicas(evaluator.cfg), without_replicas(cfg)  # any K: same world
+    if any(getattr(world, s) != getattr(own, s) for s in SIMULATION_SECTIONS):
         raise ValueError("the evaluator was built for another world, object, physics, "
                          "controller or fitness config than the run's")
     try:
@@ -259,7 +262,7 @@ class RunSession:
                  progress: Callable[[str], None] = print):
         self.cfg, self.rd, self.progress = cfg, rd, progress
         self.num_generations = cfg.ga.num_generations
-        self.num_samples = training_samples(cfg).num_samples
+        self.num_samples = fitness_samples(cfg).num_samples  # S x replicas
         self.full_worlds = cfg.ga.population_size * self.num_samples
         self._source = np.zeros(0, np.int64)  # pending(): each child's repeated hand, or -1
         self.root = jax.random.key(cfg.run.seed)
@@ -348,9 +351,9 @@ def repeated_hands(children: Genome, previous: Genome) -> np.ndarray:
 
 def _merged(source: np.ndarray, previous: Outcome, fresh: Evaluation | None) -> Evaluation:
     """The whole population's Evaluation: hand i's outcomes are previous[source[i]] where
-    source[i] >= 0, else the next of `fresh`'s (in order). The training samples are fixed and
-    MuJoCo C's worlds independent of their batch, so there this is what simulating the
-    repeated hands again gives, bit for bit."""
+    source[i] >= 0, else the next of `fresh`'s (in order). A run's fitness samples (replicas
+    included) are fixed and MuJoCo C's worlds independent of their batch, so there this is what
+    simulating the repeated hands again gives, bit for bit."""
     new = source < 0
     fields = []
     for name in Outcome._fields:
@@ -372,7 +375,7 @@ def padded_worlds(n: int, full: int) -> int:
 
 def _loop(cfg: Config, rd: RunDir, resume: bool, progress: Callable[[str], None],
           evaluator: Evaluator) -> EvolutionState:
-    samples = training_samples(cfg)
+    samples = fitness_samples(cfg)
     session = RunSession(cfg, rd, resume, evaluator.backend, progress)
     while (population := session.pending()) is not None:
         n = population.active.shape[0]
@@ -391,8 +394,9 @@ def best_summary(state: EvolutionState) -> str:
 
 def batch_compatible(cfgs: list[Config]) -> None:
     """Raises ValueError unless the runs can share one compiled rollout: the same world,
-    physics, controller, fitness, shape and angles (sizes may differ, except for the cylinder,
-    whose mesh size is fixed at compile time)."""
+    physics, controller, fitness (so the same fitness.replicas: every run has S x K samples),
+    shape and angles (sizes may differ, except for the cylinder, whose mesh size is fixed at
+    compile time)."""
     base = cfgs[0]
     for cfg in cfgs[1:]:
         for section in ("world", "physics", "controller", "fitness"):
@@ -407,9 +411,9 @@ def batch_compatible(cfgs: list[Config]) -> None:
 
 def evaluate_many(evaluator: Evaluator, populations: list[Genome],
                   cfgs: list[Config], pad_to: int | None = None) -> list[Evaluation]:
-    """Evaluates several runs' populations (each in its own config's training samples, size
-    and palm gap) in ONE call of the evaluator; returns one Evaluation per run (`pad_to`:
-    Evaluator.worlds').
+    """Evaluates several runs' populations (each in its own config's fitness samples: its
+    seed's replicas, size and palm gap) in ONE call of the evaluator; returns one Evaluation
+    per run (`pad_to`: Evaluator.worlds').
 
     Each world is independent of the others, so every run's numbers are those it gets alone
     (tests/test_evolve_batch.py checks this bit for bit).
@@ -418,7 +422,7 @@ def evaluate_many(evaluator: Evaluator, populations: list[Genome],
 
     parts, shapes = [], []
     for pop, cfg in zip(populations, cfgs, strict=True):
-        samples = training_samples(cfg)
+        samples = fitness_samples(cfg)
         parts.append(world_layout(pop, samples, cfg))  # sizes share the compiled object
         shapes.append((pop.active.shape[0], samples.num_samples))
     out = evaluator.worlds(*(np.concatenate(cols) for cols in zip(*parts, strict=True)),

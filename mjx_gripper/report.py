@@ -5,9 +5,10 @@ A sweep directory holds run directories `<shape>-<size>/seed-<k>/` (sweep.py, ev
 
 1. judges every run's best hand (best_genome.json) as the thesis's main experiment did: on its
    training samples (the configured angles; the sphere one), with no noise, in the run's own
-   world (config.toml), one batched evaluation per object world; `judging.py` gives each
-   sample hold / drop / fail and each hand a category (held in all samples / lifted in some /
-   never lifted);
+   world (config.toml), one batched evaluation per object world (also for runs evolved with
+   `fitness.replicas` > 1, whose fitness was the mean over noisy replicas: the judging stays the
+   thesis's); `judging.py` gives each sample hold / drop / fail and each hand a category
+   (held in all samples / lifted in some / never lifted);
 2. writes `hands.csv` (one row per run) and `hand_samples.csv` (one row per run x sample);
 3. draws the thesis's figures as PNGs: `fitness_curves.png` (per object and size: each seed's
    best fitness per generation, thin, and the mean over seeds, thick), `success_breakdown.png`
@@ -394,6 +395,12 @@ def report_markdown(sweep_dir: Path, runs: Sequence[Run], hands: Sequence[dict[s
               "full credit, drop (lifted, then not held) = half, fail (never lifted) = none. "
               "Categories: held in all samples; never lifted (fail in every sample); lifted in "
               "some samples (the rest).", ""]
+    replicas = sorted({r.cfg.fitness.replicas for r in runs} - {1})
+    if replicas:
+        lines += [f"Runs evolved with noisy replicas (`fitness.replicas` = "
+                  f"{', '.join(map(str, replicas))}): their `fitness` column is the evolution's, "
+                  "the mean over every training sample's noisy replicas; the judging above (and "
+                  "`judged_fitness`) uses the noise-free samples, as for every run.", ""]
     if small:
         lines += ["**A smaller budget than the thesis's**: these numbers show the pipeline "
                   "works, not the thesis's result; compare at the thesis scale.", ""]

@@ -5,10 +5,20 @@ vertical), a horizontal offset from the palm axis, and a size scale relative to 
 size. Every hand of a population sees the same samples (common random numbers), so ranks reflect
 the genome, not luck. Samples carry no randomness themselves: noise is drawn once, here, from an
 explicit key.
+
+A hand's fitness is the mean over `fitness_samples(cfg)`: the training samples themselves (the
+thesis's single noise-free trial per sample) when `fitness.replicas` is 1, else each training
+sample as K = `fitness.replicas` replicas with the thesis's trial noise (`with_noise`, bounds
+`fitness.replica_angle_noise` and `fitness.replica_offset_noise`; spheres get offset noise only,
+as in robustness scenario 1). The replicas are drawn once per run from `run.seed` (its own
+stream, `replica_rng`), so every hand of every generation of a run sees the same S x K poses:
+repeated hands may reuse their outcomes (`run.reuse_fitness`) and a resumed run redraws exactly
+the same poses.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import numpy as np
@@ -32,6 +42,45 @@ def training_samples(cfg: Config) -> Samples:
     """The thesis's training samples: the configured angles, no noise; the sphere has one."""
     angles = cfg.object.angles[:1] if cfg.object.shape == "sphere" else cfg.object.angles
     return make_samples(np.deg2rad(np.asarray(angles, np.float32)))
+
+
+REPLICA_STREAM = 0x5245504C  # ours: "REPL"; robustness scenarios use streams 0..4 (scenarios.py)
+REPLICA_KEYS = ("replicas", "replica_angle_noise", "replica_offset_noise")  # in [fitness]
+
+
+def replica_rng(seed: int) -> np.random.Generator:
+    """The noise stream of a run's fitness replicas: fixed by the seed, independent of the
+    robustness scenarios' streams."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed), REPLICA_STREAM]))
+
+
+def fitness_samples(cfg: Config) -> Samples:
+    """The S x K samples a hand's fitness is the mean over (S training samples, K =
+    cfg.fitness.replicas), sample-major: replica k of training sample s is sample s * K + k.
+
+    K = 1: `training_samples(cfg)` itself, no noise (the thesis). K > 1: every replica gets the
+    thesis's trial noise, rotation U(0, fitness.replica_angle_noise deg) about x (none for the
+    sphere) and offset U(0, fitness.replica_offset_noise m), drawn from `replica_rng(run.seed)`:
+    the same poses for every hand and generation of the run.
+    """
+    base = training_samples(cfg)
+    k = cfg.fitness.replicas
+    if k == 1:
+        return base
+    repeated = Samples(np.repeat(base.angle, k), np.repeat(base.offset, k, axis=0),
+                       np.repeat(base.scale, k))
+    f = cfg.fitness
+    return with_noise(repeated, replica_rng(cfg.run.seed), f.replica_angle_noise,
+                      f.replica_offset_noise, rotate=cfg.object.shape != "sphere")
+
+
+def without_replicas(cfg: Config) -> Config:
+    """cfg with the replica settings at their defaults: what an Evaluator depends on (the
+    replicas choose the poses it is given, not the world it simulates)."""
+    default = type(cfg.fitness)()
+    fitness = dataclasses.replace(cfg.fitness,
+                                  **{k: getattr(default, k) for k in REPLICA_KEYS})
+    return cfg.replace(fitness=fitness)
 
 
 def make_samples(angle, offset=None, scale=None) -> Samples:

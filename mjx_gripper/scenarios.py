@@ -45,7 +45,7 @@ from .config import SHAPES, SIZES, Config, load_config
 from .fitness import CLASS_NAMES, Outcome, classify
 from .io import atomic
 from .judging import class_counts
-from .samples import Samples, make_samples, with_noise
+from .samples import Samples, make_samples, with_noise, without_replicas
 
 if TYPE_CHECKING:
     from .genome import Genome
@@ -359,10 +359,11 @@ class Evaluators:
 
 def world_key(cfg: Config) -> Config:
     """The config an Evaluator is built from: the run section reset except the backend and
-    thread count (seeds and output folders do not change the world)."""
+    thread count, and the fitness replicas reset (seeds, output folders and the poses a run's
+    fitness uses do not change the world)."""
     run = dataclasses.replace(type(cfg.run)(), backend=cfg.run.backend,
                               num_threads=cfg.run.num_threads)
-    return cfg.replace(run=run, ga=type(cfg.ga)())
+    return without_replicas(cfg.replace(run=run, ga=type(cfg.ga)()))
 
 
 def _pow2(n: int) -> int:

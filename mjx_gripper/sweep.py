@@ -122,10 +122,10 @@ def group_key(cfg: Config) -> tuple:
 
 
 def run_worlds(cfg: Config) -> int:
-    """Worlds one generation of the run simulates: hands x training samples."""
-    from .samples import training_samples
+    """Worlds one generation of the run simulates: hands x training samples x replicas."""
+    from .samples import fitness_samples
 
-    return cfg.ga.population_size * training_samples(cfg).num_samples
+    return cfg.ga.population_size * fitness_samples(cfg).num_samples
 
 
 def partition(cfgs: Sequence[Config], workers: int) -> list[list[Config]]:
