@@ -94,6 +94,29 @@ bench: $(VENV)/.installed
 
 .PHONY: robustness sweep report render bench
 
+# ---- the thesis's table side by side (mjx_gripper/reproduce.py; README.md "More commands")
+#   make reproduce            profiles default + thesis (configs/<name>.toml): 4 objects x 3
+#                             sizes x 3 seeds, 30 hands x 20 generations, configs/fast.toml's
+#                             timestep, into runs/reproduce/<profile>/ + runs/reproduce/report.md
+#   make reproduce PROFILES="default fixed-gap=configs/default.toml:world.gap_rule=fixed"
+#   make reproduce REPRO_ARGS=--report-only          rebuild the reports, evolve nothing
+# A rerun skips finished runs and resumes partial ones; more REPRO_GENERATIONS or REPRO_SEEDS
+# build a larger budget on the runs already there.
+PROFILES ?= default thesis
+REPRO_OUT ?= runs/reproduce
+REPRO_SEEDS ?= 3
+REPRO_POPULATION ?= 30
+REPRO_GENERATIONS ?= 20
+REPRO_ARGS ?=
+
+reproduce: $(VENV)/.installed
+	$(VENV)/bin/mjx-gripper reproduce $(foreach p,$(PROFILES),--profile $(p)) \
+		--seeds $(REPRO_SEEDS) --population $(REPRO_POPULATION) \
+		--generations $(REPRO_GENERATIONS) --backend $(BACKEND) --workers $(WORKERS) \
+		--out $(REPRO_OUT) $(REPRO_ARGS)
+
+.PHONY: reproduce
+
 # make lint: ruff over the package, tests, benchmarks and notebooks (pyproject.toml's rules)
 lint: $(VENV)/.installed
 	$(VENV)/bin/ruff check .

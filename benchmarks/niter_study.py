@@ -18,8 +18,7 @@ import mujoco
 import numpy as np
 
 from mjx_gripper.bench import bench_worlds
-from mjx_gripper.cli import parse_sets
-from mjx_gripper.config import load_config
+from mjx_gripper.config import load_config, parse_sets
 from mjx_gripper.mujoco_c import MujocoRollout, restore_period
 
 out = Path(sys.argv[1])

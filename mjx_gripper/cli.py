@@ -16,7 +16,15 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from mjx_gripper.config import BACKENDS, SHAPES, SIZES, Config, ConfigError, load_config
+from mjx_gripper.config import (
+    BACKENDS,
+    SHAPES,
+    SIZES,
+    Config,
+    ConfigError,
+    load_config,
+    parse_sets,
+)
 
 EXIT_USAGE = 2
 THESIS_POPULATION, THESIS_GENERATIONS, THESIS_STEPS = 100, 250, 4000
@@ -73,18 +81,6 @@ def quiet_imports():
     optional warp-lang package (MJX's impl='warp', unused here) is not installed."""
     with contextlib.redirect_stdout(io.StringIO()):
         yield
-
-
-def parse_sets(items: Sequence[str]) -> dict[str, str]:
-    """{'ga.population_size': '20'} from ['ga.population_size=20']; UsageError if malformed."""
-    overrides = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip() or "." not in key:
-            raise UsageError(f"--set {item!r}: expected SECTION.KEY=VALUE, "
-                             "e.g. --set ga.population_size=20")
-        overrides[key.strip()] = value.strip()
-    return overrides
 
 
 # ------------------------------------------------------------------------------ evolve
@@ -373,6 +369,103 @@ def report_command(args: argparse.Namespace) -> int:
         path = write_report(args.sweep, backend=args.backend, progress=say)
     except FileNotFoundError as e:
         return fail(prog, str(e))
+    say(f"wrote {path}")
+    return 0
+
+
+def add_reproduce_arguments(p: argparse.ArgumentParser) -> None:
+    from mjx_gripper.reproduce import DEFAULT_BUDGET, DEFAULT_OUT, DEFAULT_PROFILES, DEFAULT_SEEDS
+
+    p.add_argument("--profile", dest="profiles", action="append", metavar="SPEC",
+                   help="a column of the comparison: NAME=PATH[:KEY=VALUE,...], e.g. "
+                        "fixed-gap=configs/default.toml:world.gap_rule=fixed; a bare NAME (or "
+                        "PATH) is configs/NAME.toml; repeatable; default: "
+                        f"{' '.join(DEFAULT_PROFILES)}")
+    p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
+                   help=f"output folder: DIR/<profile>/ per profile, DIR/report.md (default "
+                        f"{DEFAULT_OUT})")
+    p.add_argument("--objects", nargs="+", choices=SHAPES, default=list(SHAPES),
+                   metavar="SHAPE", help=f"objects (default all: {' '.join(SHAPES)})")
+    p.add_argument("--sizes", nargs="+", choices=SIZES, default=list(SIZES), metavar="SIZE",
+                   help=f"sizes (default all: {' '.join(SIZES)})")
+    p.add_argument("--seeds", type=int, default=DEFAULT_SEEDS, metavar="N",
+                   help=f"seeds 0..N-1 per object and size (default {DEFAULT_SEEDS}; thesis 10)")
+    p.add_argument("--population", default=DEFAULT_BUDGET["ga.population_size"], metavar="N",
+                   help="hands per generation (ga.population_size; default "
+                        f"{DEFAULT_BUDGET['ga.population_size']}; thesis 100)")
+    p.add_argument("--generations", default=DEFAULT_BUDGET["ga.num_generations"], metavar="N",
+                   help="generations (ga.num_generations; default "
+                        f"{DEFAULT_BUDGET['ga.num_generations']}; thesis 250); a larger one "
+                        "later extends the finished runs")
+    p.add_argument("--steps", metavar="N",
+                   help="world.num_steps of every run (default: the fast config's, else each "
+                        "profile's)")
+    p.add_argument("--fast", default="configs/fast.toml", metavar="PATH",
+                   help="TOML whose keys override every profile first (default "
+                        "configs/fast.toml: twice the thesis's timestep)")
+    p.add_argument("--no-fast", dest="fast", action="store_const", const=None,
+                   help="keep each profile's own timestep (the thesis's in default.toml)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override any config field of every profile's runs (before each "
+                        "profile's own overrides); repeatable")
+    p.add_argument("--backend", choices=BACKENDS,
+                   help="simulator of the evolution and judging (default: the configs')")
+    p.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="evolve each profile in N processes, one per visible NVIDIA GPU "
+                        "(as sweep --workers; default 1)")
+    p.add_argument("--report-only", action="store_true",
+                   help="evolve nothing: judge the runs already in DIR/<profile>/ again and "
+                        "rebuild every report")
+
+
+@command("reproduce", "the thesis's results table (ch. 4) side by side with one column per "
+         "profile: evolve the 4 x 3 grid per profile, judge it, write OUT/report.md",
+         add_reproduce_arguments)
+def reproduce_command(args: argparse.Namespace) -> int:
+    """`mjx-gripper reproduce`: reproduce.run_reproduce (finished runs skipped, partial resumed)."""
+    from mjx_gripper import reproduce as rp
+    from mjx_gripper.sweep import seed_list
+
+    prog = "mjx-gripper reproduce"
+    try:
+        profiles = rp.parse_profiles(args.profiles)
+        sets = parse_sets(args.sets)
+        if args.report_only:
+            for profile in profiles:
+                rp.check_profile_dir(Path(args.out) / profile.name)
+        else:
+            seeds = seed_list(args.seeds)
+            if args.workers < 1:
+                raise UsageError(f"--workers {args.workers}: must be >= 1")
+            budget: dict[str, Any] = {"ga.population_size": args.population,
+                                      "ga.num_generations": args.generations}
+            if args.steps is not None:
+                budget["world.num_steps"] = args.steps
+            fast = None if args.fast is None else Path(args.fast)
+            if fast is not None and not fast.exists() and args.fast == "configs/fast.toml":
+                fast = rp.FAST_CONFIG  # the package's own, from any working directory
+            common = rp.common_overrides(fast, budget, sets)
+            # validates every run's config of every profile before jax loads
+            rp.plan(profiles, args.objects, args.sizes, seeds, common, args.out, args.backend)
+    except (ConfigError, UsageError, ValueError) as e:
+        return fail(prog, str(e))
+    with quiet_imports():
+        import mujoco.mjx  # noqa: F401  (see quiet_imports)
+
+        from mjx_gripper.io.run_dir import RunDirError
+        from mjx_gripper.sweep import SweepError
+    try:
+        if args.report_only:
+            path = rp.run_reproduce(profiles, out_dir=args.out, backend=args.backend,
+                                    report_only=True, progress=say)
+        else:
+            path = rp.run_reproduce(profiles, args.objects, args.sizes, seeds, common,
+                                    args.out, args.backend, workers=args.workers, progress=say)
+    except (SweepError, RunDirError, rp.ProfileError) as e:
+        return fail(prog, str(e))
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; the same command continues in {args.out}", file=sys.stderr)
+        return 130
     say(f"wrote {path}")
     return 0
 

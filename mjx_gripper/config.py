@@ -388,6 +388,19 @@ def validate(cfg: Config) -> None:
     _check(r.num_threads >= 0, f"run.num_threads = {r.num_threads}: must be >= 0")
 
 
+def parse_sets(items) -> dict[str, str]:
+    """{'ga.population_size': '20'} from ['ga.population_size=20'] (the CLI's `--set`);
+    ConfigError if one is malformed. The values are checked when the overrides are applied."""
+    overrides = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip() or "." not in key:
+            raise ConfigError(f"--set {item!r}: expected SECTION.KEY=VALUE, "
+                              "e.g. --set ga.population_size=20")
+        overrides[key.strip()] = value.strip()
+    return overrides
+
+
 def load_config(
     path: str | Path | None = None, overrides: dict[str, Any] | None = None
 ) -> Config:
