@@ -12,8 +12,9 @@ same qpos and qvel), and compares, for the object's contacts with the finger blo
 penetrate, the deepest penetration, and the angle between the two engines' normals for the
 deepest contact of each geom pair both report, and which blocks C has touching that MJX puts
 out of contact (with MJX's distance for them). `ours` swaps MJX's capsule-box routine for
-`capsule_box_experiment.py`'s. Then the grasp itself runs on the JAX backend (Evaluator), with
-the swapped routine under `ours`. Writes OUTDIR/capsule-contacts-HAND-WHICH.json.
+`mjx_gripper.mjx_fixes.capsule_box_c` (the package's default since NOTES section 21). Then
+the grasp itself runs on the JAX backend (Evaluator, with the servo correction of `mjx_fixes`),
+with the swapped routine under `ours`. Writes OUTDIR/capsule-contacts-HAND-WHICH.json.
 """
 import json
 import sys
@@ -31,13 +32,14 @@ from mjx_gripper.scene import palm_gap, size_scale
 
 
 def use_capsule_box(which: str) -> None:
-    """`ours`: MJX's (capsule, box) pairs through capsule_box_experiment.py from now on;
-    `mjx`: MJX as it is."""
-    if which == "ours":
-        sys.path.insert(0, str(Path(__file__).resolve().parent))
-        from capsule_box_experiment import install
+    """`ours`: MJX's (capsule, box) pairs through `mjx_fixes.capsule_box_c` from now on, with
+    `mjx_fixes` installed now; `mjx`: MJX's own capsule-box routine (`mjx_fixes.CAPSULE_BOX`
+    off; the servo correction is still installed when a rollout is built)."""
+    from mjx_gripper import mjx_fixes
 
-        install()
+    mjx_fixes.CAPSULE_BOX = which == "ours"
+    if which == "ours":
+        mjx_fixes.install()
 
 
 def c_grasp(cfg, hand, angles_deg):

@@ -8,7 +8,8 @@ then step that period's 10 physics steps with the same controls: C (`mj_step`) a
 backend (`mjx.step`, float32, same model). The one-period difference in the object's position
 and velocity shows which periods the two disagree on; the largest are printed with the
 contacts C and MJX see there (object pairs: geom, distance, normal force). Writes
-OUTDIR/capsule-divergence-HAND-ANGLE-WHICH.json; `ours` swaps in capsule_box_experiment.py.
+OUTDIR/capsule-divergence-HAND-ANGLE-WHICH.json; `ours` swaps in mjx_fixes.capsule_box_c
+(and MJX steps with both mjx_fixes corrections; `mjx`: MJX as it is).
 """
 import json
 import sys

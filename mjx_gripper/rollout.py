@@ -18,7 +18,10 @@ slot of the explicit pairs is computed every step) and MuJoCo Warp (`impl="warp"
 buffer shared by all worlds). The genome and derived fields are computed the same way (in JAX,
 on the JAX-backend model) and written into the Warp model's batched fields. Block-object touch
 comes from the JAX backend's contact array, or from per-block contact sensors under Warp (the
-MuJoCo C backend's sensors, `mujoco_c.build_model_c`).
+MuJoCo C backend's sensors, `mujoco_c.build_model_c`). For the JAX backend, `make_rollout` first
+installs `mjx_fixes`: MJX 3.17's `implicitfast` damps a servo saturated at its force cap, which
+MuJoCo C and Warp do not, and its capsule-box routine misplaces contacts at tilted poses
+(benchmarks/NOTES.md sections 20, 21).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import numpy as np
 from mujoco import mjx
 
 from . import controller as ctl
+from . import mjx_fixes
 from .config import Config
 from .fitness import Outcome, lowest_point, step_fitness
 from .model import DERIVED_FIELDS, GENOME_FIELDS, apply_genome, batch_in_axes
@@ -182,6 +186,8 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
     block_act = np.asarray(idx.block_actuator.reshape(-1))
     palm_qpos = np.asarray(idx.block_qpos[:, 0])
     fused = warp is not None and cfg.run.warp_fused
+    if warp is None:  # the JAX backend: saturated servos and capsule-box contacts as in C
+        mjx_fixes.install()
     if warp is not None:
         from .mujoco_c import touch_sensors
         from .warp_period import SCRATCH, period_step

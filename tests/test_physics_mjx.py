@@ -61,12 +61,11 @@ def test_mjx_and_mujoco_c_agree_on_reference_outcomes(worlds, mjx_out):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known: MJX's JAX backend ejects the large capsule "
-                                       "tilted 45 and 135 deg from this grasp "
-                                       "(benchmarks/NOTES.md 13, 15)")
 def test_medium_sphere_holds_the_tilted_large_capsule_mjx():
-    """MuJoCo C (tests/test_physics.py) and MuJoCo Warp hold it at all four angles. Strict
-    xfail: it fails loudly once the JAX backend holds it too. ~90 s on 2 cores."""
+    """MuJoCo C (tests/test_physics.py) and MuJoCo Warp hold it at all four angles, and so does
+    the JAX backend with both `mjx_fixes` corrections (MJX 3.17 as it is lost it at 45 and 135
+    deg; with the servo correction only, at 135; benchmarks/NOTES.md 13, 15, 20, 21). ~3 min
+    with compile on the shared 2-core CPU."""
     from mjx_gripper.config import load_config
     from mjx_gripper.reference import load_reference_hands
     from mjx_gripper.scene import palm_gap, size_scale

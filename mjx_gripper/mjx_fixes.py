@@ -1,30 +1,65 @@
-"""An experiment (benchmarks/NOTES.md section 15): MuJoCo C's capsule-box contacts for MJX's
-JAX backend, in place of MJX 3.17's `capsule_convex`.
+"""Two corrections to MJX 3.17's JAX backend so that it simulates our grasps as MuJoCo C does.
 
-MJX 3.17 collides a capsule with a box through its generic `capsule_convex`, which at some
-poses reports a capsule touching a box as 13-15 mm away (`tests/test_mjx_capsule_box.py`).
-`capsule_box_c` is a JAX port of MuJoCo C's routine, after MuJoCo Warp's port of it
-(`mujoco_warp/_src/collision_primitive_core.py`: `capsule_box`, `sphere_box`): the segment
-point closest to the box (both capsule ends against the faces, the segment against the 12
-edges), then a second point along the segment by C's rules, each collided as a sphere. On 300
-random poses it gives C's two contacts to 1e-5 mm. `install()` puts it into MJX's collision
-table for (capsule, box) pairs, 2 contacts a pair as before.
+`install()` (called by `rollout.make_rollout` for the JAX backend only; MuJoCo C and MuJoCo Warp
+are untouched) puts both into MJX, once per process.
 
-It makes the JAX backend's contacts MuJoCo C's, but not its tilted-capsule grasp (it still
-drops it), and over 34 capsule worlds it agreed with C's classes no better than MJX as it is
-(82% against 88%). So the package does not use it.
+**1. Saturated actuators in `implicitfast`.** MuJoCo C's `mjd_actuator_vel` (engine_derivative.c)
+skips every actuator whose force is at its `forcerange` bound: a clamped force does not vary
+with velocity, so its `-kv` does not belong in the implicit matrix `M - dt qDeriv`. MuJoCo Warp
+does the same. MJX 3.17's JAX backend (`mjx/_src/derivative.py: deriv_smooth_vel`) adds every
+actuator's velocity gain whatever its force.
+
+Our finger servos are velocity servos (kv 0.5 N m s/rad) capped at 0.156 / depth N m, so they
+are saturated whenever a finger is pushed to a hinge limit or presses on the object. There the
+JAX backend gave each hinge an implicit damping of dt kv = 4.5e-4 kg m^2, about ten times the
+block's own inertia (~4e-5 kg m^2 with armature): its fingers answered contact impulses as if
+anchored by a damper the physics does not have, and threw the sphere on grasps MuJoCo C holds
+(benchmarks/NOTES.md section 20: 56 of 64 C-stable medium-sphere worlds agreed with C, 64 of 64
+with this). `deriv_smooth_vel` is MJX's function with the C rule.
+
+**2. Capsule-box contacts.** MJX 3.17 collides a capsule with a box (our capsule object against
+the finger blocks) through its generic `capsule_convex`, which at tilted poses puts a block
+that C has touching the capsule 13-15 mm away (tests/test_mjx_capsule_box.py; NOTES section
+15: in 28 and 42 of 77 sampled periods of the `medium_sphere` grasp at 45 and 135 deg).
+`capsule_box_c` is a JAX port of MuJoCo C's capsule-box routine, after MuJoCo Warp's port of it
+(`mujoco_warp/_src/collision_primitive_core.py`: `capsule_box`, `sphere_box`): the segment point
+closest to the box (both capsule ends against the faces, the segment against the 12 edges), then
+a second point along the segment by C's rules, each collided as a sphere. It gives C's two
+contacts to 1e-5 mm on 300 random poses (NOTES 15; tests/test_mjx_capsule_box.py checks 1e-4 mm
+on 200 and the grasp's pose), and replaces MJX's entry for (capsule, box) in
+`collision_driver._COLLISION_FUNC`, 2 contacts a pair as before.
+
+Each alone leaves a disagreement that both together remove. The large capsule with the
+`medium_sphere` hand at 0, 45, 90 and 135 deg: MJX as it is held, failed, held, failed; with
+correction 1 only, held at the first three and failed at 135; with correction 2 only, held,
+dropped, held, failed; with both it holds at all four, as MuJoCo C and Warp do (NOTES sections
+15, 20, 21; tests/test_physics_mjx.py). On 32 random hands with the large capsule at 135 deg,
+30 of 30 C-stable worlds get C's outcome class with both, 27 of 30 with correction 1 only
+(benchmarks/agreement.py; NOTES 21).
+
+Both swap private MJX functions: `MJX_DERIV_SMOOTH_VEL` and `MJX_CAPSULE_BOX` keep MJX's own
+(tests check that they still differ from C, so the corrections can go once MJX is fixed).
 """
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
+
+ENABLED = True  # False before the first rollout is built: MJX as it is (the A/B baseline)
+CAPSULE_BOX = True  # False before the first rollout is built: correction 1 only
+_installed = False
+MJX_DERIV_SMOOTH_VEL = None  # MJX's own function, once `install` replaced it
+MJX_CAPSULE_BOX = None  # MJX's own (capsule, box) collider, once `install` replaced it
 
 _MINVAL = 1e-15
 _MAXVAL = 1e10
 
 
 def _safe_div(x, y):
+    """x / y, with y = 0 read as 1e-15 (as MuJoCo Warp's port)."""
     return x / jnp.where(y != 0.0, y, _MINVAL)
 
 
@@ -170,59 +205,65 @@ def capsule_box_c(cap_pos, cap_mat, cap_size, box_pos, box_mat, box_half):
     return dist, pos_w, normal
 
 
-def install() -> None:
-    """Use capsule_box_c for MJX's (capsule, box) pairs, from now on in this process."""
-    from mujoco.mjx._src import collision_driver, math
+def deriv_smooth_vel(m, d):
+    """MJX's `deriv_smooth_vel` (d qfrc_smooth / d qvel for `implicitfast`), with MuJoCo C's rule
+    that an actuator whose force is clamped by its forcerange contributes nothing."""
+    from mujoco.mjx._src.types import BiasType, DisableBit, DynType, GainType
+
+    qderiv = None
+    if not m.opt.disableflags & DisableBit.ACTUATION:
+        affine_bias = m.actuator_biastype == BiasType.AFFINE
+        bias_vel = m.actuator_biasprm[:, 2] * affine_bias
+        affine_gain = m.actuator_gaintype == GainType.AFFINE
+        gain_vel = m.actuator_gainprm[:, 2] * affine_gain
+        ctrl = d.ctrl.at[m.actuator_dyntype != DynType.NONE].set(d.act)
+        vel = bias_vel + gain_vel * ctrl
+        force = d.actuator_force
+        lo, hi = m.actuator_forcerange[:, 0], m.actuator_forcerange[:, 1]
+        clamped = m.actuator_forcelimited & ((force <= lo) | (force >= hi))
+        vel = jnp.where(clamped, 0.0, vel)
+        qderiv = d._impl.actuator_moment.T @ jax.vmap(jnp.multiply)(
+            d._impl.actuator_moment, vel)
+    if not m.opt.disableflags & DisableBit.DAMPER:
+        damping = -jnp.diag(m.dof_damping)
+        qderiv = damping if qderiv is None else qderiv + damping
+        if m.ntendon:
+            qderiv -= d._impl.ten_J.T @ jnp.diag(m.tendon_damping) @ d._impl.ten_J
+    if (not m.opt.disableflags & (DisableBit.DAMPER | DisableBit.SPRING)
+            and m.opt._impl.has_fluid_params):
+        raise NotImplementedError("fluid drag not supported for implicitfast")
+    return qderiv
+
+
+@functools.cache
+def capsule_box_collider():
+    """`capsule_box_c` as an entry of MJX's collision table (`collision_driver._COLLISION_FUNC`):
+    per pair of geoms, 2 contacts with their frames."""
+    from mujoco.mjx._src import math
     from mujoco.mjx._src.collision_primitive import collider
-    from mujoco.mjx._src.types import GeomType
 
     @collider(ncon=2)
     def capsule_box(cap, box):
         dist, pos, n = capsule_box_c(cap.pos, cap.mat, cap.size, box.pos, box.mat, box.size)
         return dist, pos, jax.vmap(math.make_frame)(n)
 
-    collision_driver._COLLISION_FUNC[(GeomType.CAPSULE, GeomType.BOX)] = capsule_box
+    return capsule_box
 
 
-if __name__ == "__main__":
-    # python benchmarks/capsule_box_experiment.py [N]: capsule_box_c against MuJoCo C on N
-    # random capsule-box poses (contacts within a 5 cm margin)
-    import sys
+def install() -> None:
+    """Makes MJX's JAX backend use `deriv_smooth_vel` and (unless `CAPSULE_BOX` is False)
+    `capsule_box_c` from now on (once per process; a function traced before keeps what it
+    traced)."""
+    global _installed, MJX_DERIV_SMOOTH_VEL, MJX_CAPSULE_BOX
+    if _installed or not ENABLED:
+        return
+    from mujoco.mjx._src import collision_driver, derivative
+    from mujoco.mjx._src.types import GeomType
 
-    import mujoco
-    import numpy as np
-
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 300
-    rng = np.random.default_rng(1)
-    fn = jax.jit(capsule_box_c)
-    worst = np.zeros(4)  # first dist, first pos, second dist, second pos (m)
-    counts = {1: 0, 2: 0}
-    for _ in range(n):
-        q = rng.normal(size=4)
-        q /= np.linalg.norm(q)
-        p = rng.normal(size=3)
-        p *= 0.055 / np.linalg.norm(p)
-        xml = f"""<mujoco><worldbody>
-<geom name="c" type="capsule" size="0.033 0.028" pos="{' '.join(f'{v:.6f}' for v in p)}"
-      quat="{' '.join(f'{v:.6f}' for v in q)}"/>
-<body><joint type="slide"/><geom name="b" type="box" size="0.014 0.0075 0.041"/></body>
-</worldbody><contact><pair geom1="c" geom2="b" margin="0.05"/></contact></mujoco>"""
-        m = mujoco.MjModel.from_xml_string(xml)
-        d = mujoco.MjData(m)
-        mujoco.mj_forward(m, d)
-        if d.ncon == 0:
-            continue
-        counts[d.ncon] += 1
-        dist, pos, _ = fn(*(jnp.asarray(x, jnp.float32) for x in (
-            d.geom_xpos[0], d.geom_xmat[0].reshape(3, 3), m.geom_size[0], d.geom_xpos[1],
-            d.geom_xmat[1].reshape(3, 3), m.geom_size[1])))
-        for k in range(d.ncon):
-            worst[2 * k] = max(worst[2 * k], abs(float(dist[k]) - d.contact[k].dist))
-            worst[2 * k + 1] = max(worst[2 * k + 1],
-                                   float(np.linalg.norm(np.asarray(pos[k]) - d.contact[k].pos)))
-        if d.ncon == 1 and float(dist[1]) < 0.05:
-            print("C has one contact where the port has two within the margin")
-    print(f"{n} poses, C gave one contact in {counts[1]}, two in {counts[2]}; largest "
-          f"differences: first contact {1e3 * worst[0]:.1e} mm in distance, "
-          f"{1e3 * worst[1]:.1e} mm in position; second {1e3 * worst[2]:.1e} mm, "
-          f"{1e3 * worst[3]:.1e} mm")
+    MJX_DERIV_SMOOTH_VEL = derivative.deriv_smooth_vel
+    derivative.deriv_smooth_vel = deriv_smooth_vel
+    if CAPSULE_BOX:
+        key = (GeomType.CAPSULE, GeomType.BOX)
+        MJX_CAPSULE_BOX = collision_driver._COLLISION_FUNC[key]
+        collision_driver._COLLISION_FUNC[key] = capsule_box_collider()
+    _installed = True
