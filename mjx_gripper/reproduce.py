@@ -41,6 +41,7 @@ from .config import (
     parse_sets,
     to_dict,
 )
+from .io import atomic
 from .io.run_dir import default_run_dir
 from .judging import (
     ALL,
@@ -245,7 +246,7 @@ def _duration(seconds: float) -> str:
 
 
 def _budget_words(cfg: Config) -> str:
-    replicas = getattr(cfg.fitness, "replicas", 1)
+    replicas = cfg.fitness.replicas
     return (f"{cfg.ga.population_size} hands x {cfg.ga.num_generations} generations x "
             f"{cfg.world.num_steps} steps of {cfg.world.timestep * 1000:g} ms"
             + (f" x {replicas} noisy replicas" if replicas > 1 else ""))
@@ -303,7 +304,7 @@ def run_reproduce(profiles: Sequence[Profile], objects: Sequence[str] = SHAPES,
                  f"{_steps(steps)} env-steps at most; {eta}")
         pdir = out_dir / p.name
         pdir.mkdir(parents=True, exist_ok=True)
-        (pdir / PROFILE_FILE).write_text(json.dumps(p.record(common), indent=1) + "\n")
+        atomic.write_text(pdir / PROFILE_FILE, json.dumps(p.record(common), indent=1) + "\n")
         start = time.perf_counter()
         run_sweep(objects, sizes, seeds, {**common, **p.overrides}, pdir, backend, p.config,
                   progress=lambda line, name=p.name: progress(f"[{name}] {line}"),
@@ -858,8 +859,6 @@ def headline(names: Sequence[str], numbers: dict[str, Numbers]) -> str:
 
 def write_comparison(out_dir: str | Path, profiles: Sequence[Profile]) -> Path:
     """Writes out_dir/report.md from the judged profile directories; returns its path."""
-    from .io import atomic
-
     out_dir = Path(out_dir)
     records, numbers, budgets, configs, seeds = [], {}, {}, {}, {}
     for p in profiles:
