@@ -596,6 +596,14 @@ def _angle(a: float) -> str:
     return f"{a:g}°"
 
 
+def _cells(blocks: dict[tuple[str, str], list[int]]) -> str:
+    """The objects and sizes a profile has hands of: 'all 12', or each shape's sizes."""
+    if len(blocks) == len(SHAPES) * len(SIZES):
+        return f"all {len(blocks)}"
+    return "; ".join(f"{shape} " + ", ".join(z for z in SIZES if (shape, z) in blocks)
+                     for shape in SHAPES if any((shape, z) in blocks for z in SIZES))
+
+
 def comparison_markdown(out_dir: Path, profiles: Sequence[dict[str, Any]],
                         numbers: dict[str, Numbers], budgets: dict[str, dict[Budget, int]],
                         settings: dict[str, dict[str, str]], seeds: dict[str, int]) -> str:
@@ -647,11 +655,12 @@ def comparison_markdown(out_dir: Path, profiles: Sequence[dict[str, Any]],
               headline(names, numbers), ""]
 
     # ---- profiles
-    lines += ["## Profiles", "", "| profile | config | its own overrides | hands | its report |",
-              "|---|---|---|---|---|"]
+    lines += ["## Profiles", "", "| profile | config | its own overrides | objects and sizes "
+              "| hands | its report |", "|---|---|---|---|---|---|"]
     for p in profiles:
         own = ", ".join(f"`{k}={v}`" for k, v in p["overrides"].items()) or "none"
-        lines.append(f"| `{p['name']}` | `{p['config']}` | {own} | {numbers[p['name']].hands} "
+        lines.append(f"| `{p['name']}` | `{p['config']}` | {own} | "
+                     f"{_cells(numbers[p['name']].blocks)} | {numbers[p['name']].hands} "
                      f"| [{p['name']}/report.md]({p['name']}/report.md) |")
     commons = {json.dumps(p.get("common_overrides"), sort_keys=True) for p in profiles}
     if len(commons) == 1 and profiles[0].get("common_overrides"):
