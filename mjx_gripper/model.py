@@ -40,6 +40,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from .arrays import set_rows as _set
 from .config import Config
 from .ode import dof_damping
 from .scene import SceneIndex
@@ -56,15 +57,6 @@ GENOME_FIELDS = (
 )
 DERIVED_FIELDS = ("body_subtreemass", "body_invweight0", "dof_invweight0")
 OBJECT_FIELDS = ("geom_size", "geom_rbound", "geom_aabb", "body_inertia")
-
-
-def _set(xp, base, ids, vals):
-    """base with rows `ids` replaced by `vals` (a copy for numpy, `.at[].set` for jax)."""
-    if xp is np:
-        out = np.array(base, copy=True)
-        out[ids] = vals
-        return out
-    return base.at[ids].set(vals)
 
 
 def hand_fields(xp, base: dict[str, Any], active, length, height, cfg: Config,

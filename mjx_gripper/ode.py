@@ -42,6 +42,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from .arrays import set_rows
 from .config import Config
 
 
@@ -99,17 +100,10 @@ def dof_damping(xp, base, cfg: Config, *, object_dof: int, object_inertia, slide
     out = base
     trans = xp.full((3,), w.object_mass * c_lin, dtype=base.dtype)
     rot = (xp.asarray(object_inertia) * c_ang).astype(base.dtype)
-    out = _put(xp, out, np.arange(object_dof, object_dof + 6), xp.concatenate([trans, rot]))
+    out = set_rows(xp, out, np.arange(object_dof, object_dof + 6), xp.concatenate([trans, rot]))
     mass = w.block_mass * xp.asarray(active, base.dtype)
     share = mass * (length * length + height * height) * (c_ang / 12 + c_lin / 4)
-    out = _put(xp, out, np.asarray(block_dof), xp.asarray(base)[np.asarray(block_dof)] + share)
+    out = set_rows(xp, out, np.asarray(block_dof), xp.asarray(base)[np.asarray(block_dof)] + share)
     slide = c_lin * (w.palm_mass + xp.sum(mass))
-    return _put(xp, out, np.array([slide_dof]), xp.reshape(slide, (1,)).astype(base.dtype))
+    return set_rows(xp, out, np.array([slide_dof]), xp.reshape(slide, (1,)).astype(base.dtype))
 
-
-def _put(xp, base, ids, vals):
-    if xp is np:
-        out = np.array(base, copy=True)
-        out[ids] = vals
-        return out
-    return base.at[ids].set(vals)
