@@ -11,6 +11,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from cli_probe import PROBE
 
 from mjx_gripper.cli import COMMANDS, build_parser
 from mjx_gripper.config import load_config
@@ -21,17 +22,6 @@ TINY = ["--backend", "mujoco", "--population", "10", "--steps", "200",
         "--set", "ga.elite_fraction=0.2"]
 EVOLVE_OPTIONS = ["--object", "--size", "--seed", "--generations", "--population", "--backend",
                   "--steps", "--config", "--set", "--out", "--run-dir", "--resume"]
-# Runs main() and reports whether jax was imported by the time it returned or exited.
-PROBE = """
-import sys
-from mjx_gripper.cli import main
-try:
-    code = main(sys.argv[1:])
-except SystemExit as e:
-    code = e.code
-print("jax imported:", "jax" in sys.modules)
-sys.exit(code)
-"""
 
 
 def cli(*args: str, cwd: Path, probe: bool = False) -> subprocess.CompletedProcess:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_probe import PROBE
 
 from mjx_gripper.cli import main
 from mjx_gripper.reproduce import (
@@ -43,16 +44,6 @@ SECTIONS = ["## Headline", "## Profiles", "## Hands held in all / lifted in some
             "## Blocks of the best hands", "## Homogeneity across seeds"]
 NAMES = {"sphere": "sphere", "capsule": "capsule", "box": "rectangle (box)",
          "cylinder": "cylinder"}
-PROBE = """
-import sys
-from mjx_gripper.cli import main
-try:
-    code = main(sys.argv[1:])
-except SystemExit as e:
-    code = e.code
-print("jax imported:", "jax" in sys.modules)
-sys.exit(code)
-"""
 
 
 def run_main(args: list[str]) -> tuple[int, str]:
