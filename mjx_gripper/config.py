@@ -1,8 +1,10 @@
 """Typed, validated configuration (SPEC.md, all sections).
 
-Configs are TOML files in `configs/` loaded into frozen dataclasses. Every number the thesis leaves
-open is marked *ours* in `configs/default.toml` with a one-line reason. This module imports neither
-jax nor mujoco, so a bad value is reported before anything is compiled:
+Configs are TOML files in `configs/` loaded into frozen dataclasses. `configs/default.toml` is the
+one place each default is stated, with its unit and source: the thesis's, or *ours* with a one-line
+reason. The dataclasses here hold the typed fields and read their defaults from that file on import
+(`_defaults`), so `Config() == load_config()`; a profile (`configs/thesis.toml`) overlays them.
+This module imports neither jax nor mujoco, so a bad value is reported before anything is compiled:
 
     >>> load_config(overrides={"object.shape": "cube"})
     ConfigError: object.shape = 'cube': expected one of capsule, cylinder, box, sphere
@@ -16,9 +18,10 @@ import typing
 from pathlib import Path
 from typing import Any
 
+from .backends import CHOICES as BACKEND_CHOICES
+
 SHAPES = ("capsule", "cylinder", "box", "sphere")
 SIZES = ("small", "medium", "large")
-BACKENDS = ("auto", "mjx", "warp", "mujoco")
 CONES = ("pyramidal", "elliptic")
 CONTACT_MODELS = ("coulomb", "ode_slip")
 GAP_RULES = ("width", "fixed")
@@ -32,116 +35,219 @@ class ConfigError(ValueError):
     """A config field has a bad value; the message names the field and what is allowed."""
 
 
+def _read_toml(path: Path) -> dict[str, Any]:
+    """The parsed TOML file, or ConfigError (one line) if it is missing or malformed."""
+    if not path.exists():
+        raise ConfigError(f"config file {path} does not exist")
+    with open(path, "rb") as fh:
+        try:
+            return tomllib.load(fh)
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"{path}: not valid TOML ({e})") from None
+
+
+def _coerce(name: str, value: Any, hint: Any) -> Any:
+    """Converts a TOML/CLI value to the field's type, or raises ConfigError naming the field."""
+    origin = typing.get_origin(hint)
+    if origin is tuple:
+        args = typing.get_args(hint)
+        if isinstance(value, str):
+            value = [v for v in value.replace("[", "").replace("]", "").split(",") if v.strip()]
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{name} = {value!r}: expected a list")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(name, v, args[0]) for v in value)
+        if len(value) != len(args):
+            raise ConfigError(f"{name} = {value!r}: expected {len(args)} values")
+        return tuple(_coerce(name, v, a) for v, a in zip(value, args, strict=True))
+    if hint is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
+            return value.lower() in ("true", "1", "yes")
+        raise ConfigError(f"{name} = {value!r}: expected true or false")
+    if hint is int:
+        if isinstance(value, bool):
+            raise ConfigError(f"{name} = {value!r}: expected an integer")
+        try:
+            f = float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{name} = {value!r}: expected an integer") from None
+        if f != int(f):
+            raise ConfigError(f"{name} = {value!r}: expected an integer")
+        return int(f)
+    if hint is float:
+        if isinstance(value, bool):
+            raise ConfigError(f"{name} = {value!r}: expected a number")
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{name} = {value!r}: expected a number") from None
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{name} = {value!r}: expected a string")
+        return value
+    raise TypeError(f"unsupported config type {hint!r} for {name}")
+
+
+try:
+    _DEFAULTS = _read_toml(DEFAULT_CONFIG)
+except ConfigError as e:
+    raise ConfigError(f"{e}: it states every config default, so mjx_gripper.config cannot load "
+                      "without it") from None
+
+
+def _defaults(section: str, table: dict[str, Any] | None = None):
+    """Class decorator, placed under `@dataclasses.dataclass`: gives each field of the section
+    class its default, `[section] field = ...` of configs/default.toml (or of `table`), converted
+    to the field's type. ConfigError if a field states its own default, a field has no key in the
+    file, or a key of the file is no field: each default is stated once, in the file."""
+
+    def fill(cls: type) -> type:
+        values = (_DEFAULTS if table is None else table).get(section)
+        if not isinstance(values, dict):
+            raise ConfigError(f"[{section}]: missing from {DEFAULT_CONFIG} (the defaults of "
+                              f"{cls.__name__})")
+        hints = typing.get_type_hints(cls)
+        for name, hint in hints.items():
+            if name in vars(cls):
+                raise ConfigError(f"{section}.{name}: {cls.__name__} states a default; state it "
+                                  f"only in {DEFAULT_CONFIG}")
+            if name not in values:
+                raise ConfigError(f"{section}.{name}: no default in {DEFAULT_CONFIG}")
+            try:
+                setattr(cls, name, _coerce(f"{section}.{name}", values[name], hint))
+            except ConfigError as e:
+                raise ConfigError(f"{DEFAULT_CONFIG}: {e}") from None
+        for key in values:
+            if key not in hints:
+                raise ConfigError(f"{section}.{key}: in {DEFAULT_CONFIG} but no field of "
+                                  f"{cls.__name__}; expected one of {', '.join(hints)}")
+        return cls
+
+    return fill
+
+
+# The section classes: typed fields, each default (and its unit, source and reason) stated once,
+# in configs/default.toml. A comment here only says what a field means where its name does not.
+
+
 @dataclasses.dataclass(frozen=True)
+@_defaults("world")
 class WorldConfig:
     """The gripper and the world (SPEC 'The world'); SI units."""
 
-    timestep: float = 0.0009  # s (thesis)
-    num_steps: int = 4000  # physics steps per sample, 3.6 s (thesis)
-    palm_radius: float = 0.05  # m (thesis: diameter 10 cm)
-    palm_thickness: float = 0.005  # m
-    palm_mass: float = 0.059  # kg
-    block_width: float = 0.015  # m, along the hinge axis (fixed)
-    block_mass: float = 0.014  # kg
-    length_min: float = 0.066  # m, along the finger
-    length_max: float = 0.099
-    height_min: float = 0.0225  # m, radial thickness of the finger
-    height_max: float = 0.03375
-    palm_joint_range: tuple[float, float] = (-45.0, 90.0)  # deg, - = open (outward)
-    block_joint_range: tuple[float, float] = (0.0, 30.0)  # deg
-    torque: float = 0.156  # N m on a palm joint; depth d gets torque / d (ours)
-    object_mass: float = 0.0152  # kg
-    gap_factor: float = 1.6  # ours: palm underside starts gap_factor x object width above its top
-    gap_min: float = 0.06  # ours: m, the gap is at least this
-    gap_rule: str = "width"  # ours: "width" (gap_factor x width, at least gap_min) or "fixed"
-    gap_fixed: float = 0.0825  # ours: m, the gap under gap_rule "fixed" (one mid-size block)
+    timestep: float
+    num_steps: int  # physics steps per sample
+    palm_radius: float
+    palm_thickness: float
+    palm_mass: float
+    block_width: float  # along the hinge axis
+    block_mass: float
+    length_min: float  # a block's length, along the finger
+    length_max: float
+    height_min: float  # a block's height, the finger's radial thickness
+    height_max: float
+    palm_joint_range: tuple[float, float]  # deg, - = open
+    block_joint_range: tuple[float, float]  # deg
+    torque: float  # on a palm joint; depth d gets torque / d
+    object_mass: float
+    gap_factor: float  # palm underside starts gap_factor x object width above its top
+    gap_min: float  # the gap is at least this
+    gap_rule: str  # "width" (gap_factor x width, at least gap_min) or "fixed" (gap_fixed)
+    gap_fixed: float
 
 
 @dataclasses.dataclass(frozen=True)
+@_defaults("object")
 class ObjectConfig:
     """Which object the hands grab (SPEC 'object', 'object sizes', 'samples')."""
 
-    shape: str = "sphere"
-    size: str = "medium"
-    angles: tuple[float, ...] = (0.0, 45.0, 90.0, 135.0)  # deg about world x; sphere uses [0]
+    shape: str
+    size: str
+    angles: tuple[float, ...]  # deg about world x, the training samples; sphere uses [0]
 
 
 @dataclasses.dataclass(frozen=True)
+@_defaults("physics")
 class PhysicsConfig:
     """MuJoCo settings standing in for ODE's contact model (docs/physics.md says why)."""
 
-    friction: float = 1.5  # sliding friction of every contact pair
-    torsional_friction: float = 0.005
-    rolling_friction: float = 0.0001
-    condim: int = 4  # 3 = sliding only; 4 adds torsional friction
-    cone: str = "elliptic"
-    impratio: float = 10.0
-    solver: str = "Newton"
-    iterations: int = 50
-    ls_iterations: int = 50
-    tolerance: float = 1e-8  # MuJoCo's default; the solver stops when its improvement is below
-    solref: tuple[float, float] = (0.005, 1.0)
-    solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
-    finger_finger_contacts: bool = False  # ours: 5 slots 72 deg apart; off for speed (NOTES-MJX)
-    block_ground_contacts: bool = True  # fingertips can jam on the ground, as in the thesis
-    tip_proxy: bool = True  # ours: block-ground contact through a sphere at each block's tip
-    joint_damping: float = 0.002  # N m s/rad on each hinge: ODE's angular damping stand-in
-    armature: float = 1e-5  # kg m^2 on each hinge, numerical stiffening
-    servo_kv: float = 0.5  # N m s/rad, velocity servo gain (ODE motor: target speed, capped torque)
+    friction: float  # sliding friction of every contact pair
+    torsional_friction: float
+    rolling_friction: float
+    condim: int  # 3 = sliding only, 4 adds torsional, 6 rolling friction
+    cone: str
+    impratio: float
+    solver: str
+    iterations: int
+    ls_iterations: int
+    tolerance: float
+    solref: tuple[float, float]
+    solimp: tuple[float, float, float, float, float]
+    finger_finger_contacts: bool
+    block_ground_contacts: bool
+    tip_proxy: bool  # block-ground contact through a sphere at each block's tip
+    joint_damping: float  # on each hinge
+    armature: float  # on each hinge
+    servo_kv: float  # velocity servo gain (ODE motor: target speed, capped torque)
     # The thesis's ODE world (configs/thesis.toml; derivations in docs/physics.md, code in ode.py)
-    contact_model: str = "coulomb"  # or "ode_slip": unbounded friction with force-dependent slip
-    slip: float = 150.0  # m/(s N), ode_slip: tangential slip speed per newton of friction force
-    soft_cfm: float = 1e-5  # s/kg, ode_slip: ODE's contact constraint force mixing
-    linear_damping: float = 0.0  # 1/s, every body's linear velocity decays at this rate (ODE)
-    angular_damping: float = 0.0  # 1/s, every body's angular velocity decays at this rate (ODE)
+    contact_model: str  # "coulomb" or "ode_slip": unbounded friction with force-dependent slip
+    slip: float  # ode_slip: tangential slip speed per newton of friction force
+    soft_cfm: float  # ode_slip: ODE's contact constraint force mixing
+    linear_damping: float  # every body's linear velocity decays at this rate
+    angular_damping: float  # every body's angular velocity decays at this rate
 
 
 @dataclasses.dataclass(frozen=True)
+@_defaults("controller")
 class ControllerConfig:
     """The thesis's script (SPEC 'The script'), timed in control periods."""
 
-    control_substeps: int = 10  # physics steps per control decision (9 ms)
-    joint_speed: float = 3.0  # rad/s, velocity target when opening/closing
-    open_tolerance: float = 2.0  # deg, a palm joint this close to -45 counts as open
-    open_timeout: float = 0.5  # s, the object appears by then even if the hand is not open
-    lift_speed: float = 0.05  # m/s (ours)
-    lift_delay: float = 0.3  # s after first block-object contact before the lift (ours)
-    lift_timeout: float = 1.5  # s after the object appears: lift anyway (ours)
-    lift_height: float = 0.15  # m, the slide stops after lifting this far (ours)
-    slide_kp: float = 2000.0  # N/m, the slide's position servo
-    slide_kv: float = 60.0  # N s/m
+    control_substeps: int  # physics steps per control decision
+    joint_speed: float  # velocity target when opening/closing
+    open_tolerance: float  # a palm joint this close to fully open counts as open
+    open_timeout: float  # the object appears by then even if the hand is not open
+    lift_speed: float
+    lift_delay: float  # after the first block-object contact, before the lift
+    lift_timeout: float  # after the object appears: lift anyway
+    lift_height: float  # the slide stops after lifting this far
+    slide_kp: float  # the slide's position servo
+    slide_kv: float
 
 
 @dataclasses.dataclass(frozen=True)
+@_defaults("fitness")
 class FitnessConfig:
     """Thesis eq. 3 and the outcome thresholds used for judging (SPEC 'Fitness', 'Judging')."""
 
-    ground_free_bonus: float = 0.1  # per step with the object off the ground
-    ground_tolerance: float = 0.002  # m, lowest point this close to z=0 counts as touching
-    lifted_height: float = 0.02  # m, max height gain that counts as 'lifted' (ours)
-    held_height: float = 0.02  # m, final height gain that counts as 'held' (ours)
-    unstable_fitness: float = -1000.0  # fitness of a sample whose simulation blew up
-    replicas: int = 1  # ours: K noisy replicas per training sample, fitness their mean; 1 =
-    # the thesis's single noise-free trial (samples.fitness_samples: noise drawn once per run)
-    replica_angle_noise: float = 1.0  # deg, a replica's rotation about x is U(0, this) (thesis)
-    replica_offset_noise: float = 0.001  # m, its horizontal offset is U(0, this) (thesis)
+    ground_free_bonus: float  # per step with the object off the ground
+    ground_tolerance: float  # lowest point this close to z = 0 counts as touching
+    lifted_height: float  # max height gain that counts as 'lifted'
+    held_height: float  # final height gain that counts as 'held'
+    unstable_fitness: float  # fitness of a sample whose simulation blew up
+    replicas: int  # K noisy replicas per training sample, fitness their mean
+    # (samples.fitness_samples: the noise is drawn once per run)
+    replica_angle_noise: float  # a replica's rotation about x is U(0, this)
+    replica_offset_noise: float  # its horizontal offset is U(0, this)
 
 
 @dataclasses.dataclass(frozen=True)
+@_defaults("ga")
 class GAConfig:
     """The genetic algorithm (SPEC 'The genetic algorithm')."""
 
-    population_size: int = 100
-    num_generations: int = 250
-    elite_fraction: float = 0.1  # the 10 best of 100 are each cloned 10 times
-    keep_elite: bool = True  # ours: one clone of each elite stays unmutated
-    initial_blocks: int = 3
-    mutation_rate: float = 0.10  # per block: length or height redrawn within bounds
-    removal_rate: float = 0.04  # per block, with the blocks below it
-    addition_rate: float = 0.10  # per slot, when the finger has fewer than 3 blocks
-    copy_rate: float = 0.04  # per empty slot: copy an existing finger into it
-    mutation_scale: float = 0.5  # ours: redraw as min * (1 + scale * r), as in generation 0
-    crossover: bool = False  # off by default, as in the thesis
+    population_size: int
+    num_generations: int
+    elite_fraction: float
+    keep_elite: bool  # one clone of each elite stays unmutated
+    initial_blocks: int
+    mutation_rate: float  # per block: length or height redrawn within bounds
+    removal_rate: float  # per block, with the blocks below it
+    addition_rate: float  # per slot, when the finger has fewer than 3 blocks
+    copy_rate: float  # per empty slot: copy an existing finger into it
+    mutation_scale: float  # redraw as min * (1 + scale * r), as in generation 0
+    crossover: bool
 
     @property
     def num_elites(self) -> int:
@@ -153,17 +259,17 @@ class GAConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+@_defaults("run")
 class RunConfig:
     """Where and how a run executes."""
 
-    seed: int = 0
-    backend: str = "auto"  # auto: Warp, else MJX, on a GPU; MuJoCo C on a CPU (evaluation.py)
-    out_dir: str = "runs"
-    checkpoint_every: int = 1  # generations
-    num_threads: int = 0  # MuJoCo C backend threads, 0 = one per core
-    warp_fused: bool = False  # MuJoCo Warp: a control period's steps in one call (warp_period.py)
-    reuse_fitness: bool = True  # ours: a hand identical to one of the last generation is not
-    # simulated again; it takes that hand's outcomes (evolve.RunSession)
+    seed: int
+    backend: str  # one of backends.CHOICES; auto picks by device (backends/registry.py)
+    out_dir: str
+    checkpoint_every: int  # generations
+    num_threads: int  # MuJoCo C backend threads, 0 = one per core
+    reuse_fitness: bool  # a hand identical to one of the last generation is not simulated
+    # again; it takes that hand's outcomes (evolve.propose)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -231,50 +337,6 @@ def _set_dotted(raw: dict, dotted: str, value: Any) -> None:
             f"{dotted}: unknown key in [{section}]; expected one of {', '.join(raw[section])}"
         )
     raw[section][key] = value
-
-
-def _coerce(name: str, value: Any, hint: Any) -> Any:
-    """Converts a TOML/CLI value to the field's type, or raises ConfigError naming the field."""
-    origin = typing.get_origin(hint)
-    if origin is tuple:
-        args = typing.get_args(hint)
-        if isinstance(value, str):
-            value = [v for v in value.replace("[", "").replace("]", "").split(",") if v.strip()]
-        if not isinstance(value, list | tuple):
-            raise ConfigError(f"{name} = {value!r}: expected a list")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(name, v, args[0]) for v in value)
-        if len(value) != len(args):
-            raise ConfigError(f"{name} = {value!r}: expected {len(args)} values")
-        return tuple(_coerce(name, v, a) for v, a in zip(value, args, strict=True))
-    if hint is bool:
-        if isinstance(value, bool):
-            return value
-        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
-            return value.lower() in ("true", "1", "yes")
-        raise ConfigError(f"{name} = {value!r}: expected true or false")
-    if hint is int:
-        if isinstance(value, bool):
-            raise ConfigError(f"{name} = {value!r}: expected an integer")
-        try:
-            f = float(value)
-        except (TypeError, ValueError):
-            raise ConfigError(f"{name} = {value!r}: expected an integer") from None
-        if f != int(f):
-            raise ConfigError(f"{name} = {value!r}: expected an integer")
-        return int(f)
-    if hint is float:
-        if isinstance(value, bool):
-            raise ConfigError(f"{name} = {value!r}: expected a number")
-        try:
-            return float(value)
-        except (TypeError, ValueError):
-            raise ConfigError(f"{name} = {value!r}: expected a number") from None
-    if hint is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{name} = {value!r}: expected a string")
-        return value
-    raise TypeError(f"unsupported config type {hint!r} for {name}")
 
 
 def from_dict(raw: dict[str, dict[str, Any]]) -> Config:
@@ -381,11 +443,17 @@ def validate(cfg: Config) -> None:
     for name in ("mutation_rate", "removal_rate", "addition_rate", "copy_rate"):
         _fraction(f"ga.{name}", getattr(g, name))
     _check(g.mutation_scale >= 0, f"ga.mutation_scale = {g.mutation_scale}: must be >= 0")
-    _choice("run.backend", r.backend, BACKENDS)
+    _choice("run.backend", r.backend, BACKEND_CHOICES)
     _check(r.seed >= 0, f"run.seed = {r.seed}: must be >= 0")
     _check(r.checkpoint_every >= 1,
            f"run.checkpoint_every = {r.checkpoint_every}: must be >= 1")
     _check(r.num_threads >= 0, f"run.num_threads = {r.num_threads}: must be >= 0")
+
+
+try:  # on import: the default file has no section Config lacks, and its values are valid
+    from_dict(_DEFAULTS)
+except ConfigError as e:
+    raise ConfigError(f"{DEFAULT_CONFIG}: {e}") from None
 
 
 def parse_sets(items) -> dict[str, str]:
@@ -406,12 +474,5 @@ def load_config(
 ) -> Config:
     """Loads `path` (default `configs/default.toml`), applies dotted overrides, validates."""
     path = Path(path) if path is not None else DEFAULT_CONFIG
-    if not path.exists():
-        raise ConfigError(f"config file {path} does not exist")
-    with open(path, "rb") as fh:
-        try:
-            raw = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as e:
-            raise ConfigError(f"{path}: not valid TOML ({e})") from None
-    cfg = from_dict(raw)
+    cfg = from_dict(_read_toml(path))
     return cfg.with_overrides(overrides) if overrides else cfg
