@@ -78,34 +78,3 @@ def script_step(xp, state: ScriptState, t, palm_angle, palm_active, touching, sl
     new = ScriptState(phase.astype(xp.int32), t_appear.astype(xp.float32),
                       t_touch.astype(xp.float32), t_lift.astype(xp.float32))
     return new, joint_target, slide_target, appear
-
-
-def object_pose(xp, shape: str, angle, offset, half_sizes):
-    """Start pose of the object for a sample: qpos[..., 7] (centre xyz, quaternion wxyz).
-
-    Rotated by `angle` about world x, centred under the palm plus `offset` (x, y), lowest point
-    on the ground.
-    """
-    from .fitness import lowest_point
-
-    s, cz = xp.sin(angle), xp.cos(angle)
-    rot_zz = xp.stack([xp.zeros_like(s), s, cz], -1)  # row 2 of Rx(angle)
-    z = -lowest_point(xp, shape, xp.zeros_like(s), rot_zz, half_sizes)
-    quat = xp.stack([xp.cos(angle / 2), xp.sin(angle / 2), xp.zeros_like(s), xp.zeros_like(s)],
-                    -1)
-    return xp.concatenate([offset, z[..., None], quat], -1)
-
-
-def slide_start(xp, shape: str, angle, half_sizes, palm_height: float, gap: float):
-    """Slide position at the start of a sample, m: the palm's underside `gap` above the top of
-    the object in this pose (scene.palm_gap), relative to the slide's zero."""
-    from .scene import object_top
-
-    return object_top(xp, shape, half_sizes, angle) + gap - palm_height
-
-
-def quat_zrow(xp, quat):
-    """Row 2 of the rotation matrix of unit quaternions [..., 4] (wxyz): the world-z
-    components of the body's local x, y, z axes."""
-    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
-    return xp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)

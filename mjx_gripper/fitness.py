@@ -82,26 +82,3 @@ def sequence_fitness(heights, distances, on_ground, palm_radius: float, bonus: f
     terms = step_fitness(np, heights[1:], heights[:-1], heights[0], np.asarray(distances)[1:],
                          np.asarray(on_ground, bool)[1:], palm_radius, bonus)
     return float(np.sum(terms))
-
-
-def lowest_point(xp, shape: str, z, rot_zz, half_sizes):
-    """Height of the object's lowest point from its centre height and orientation.
-
-    Args:
-      shape: object shape (static).
-      z: centre height, m.
-      rot_zz: the world-z components of the object's local axes, [..., 3] (row 2 of its
-        rotation matrix).
-      half_sizes: [..., 3] the object's half extents: sphere (r, -, -), capsule/cylinder
-        (r, half length, -), box (hx, hy, hz).
-    """
-    if shape == "sphere":
-        return z - half_sizes[..., 0]
-    if shape == "box":
-        return z - xp.sum(xp.abs(rot_zz) * half_sizes, axis=-1)
-    c = xp.abs(rot_zz[..., 2])  # |cos| of the long axis against vertical
-    r, h = half_sizes[..., 0], half_sizes[..., 1]
-    if shape == "capsule":
-        return z - h * c - r
-    # cylinder: rim point
-    return z - h * c - r * xp.sqrt(xp.maximum(1.0 - c * c, 0.0))

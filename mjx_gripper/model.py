@@ -40,6 +40,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from . import objects
 from .arrays import set_rows as _set
 from .config import Config
 from .ode import dof_damping
@@ -134,11 +135,11 @@ def hand_fields(xp, base: dict[str, Any], active, length, height, cfg: Config,
 def object_fields(xp, base: dict[str, Any], scale, idx: SceneIndex) -> dict[str, Any]:
     """Object size scaling (mass fixed): geom size, bounds and inertia (~ scale^2).
 
-    Mesh objects (the cylinder) keep their compiled size: mesh vertices are static in MJX.
+    Mesh objects (`objects.MESH_SHAPES`) keep their compiled size: mesh vertices are static.
     """
     g, b = idx.object_geom, idx.object_body
     out = dict(base)
-    if idx.shape != "cylinder":
+    if objects.scales_at_run_time(idx.shape):
         out["geom_size"] = _set(xp, base["geom_size"], g, base["geom_size"][g] * scale)
         out["geom_rbound"] = _set(xp, base["geom_rbound"], g, base["geom_rbound"][g] * scale)
         out["geom_aabb"] = _set(xp, base["geom_aabb"], g, base["geom_aabb"][g] * scale)

@@ -1,5 +1,5 @@
 """Figures of the robustness scenarios (SPEC 'Figures users expect': per-angle success,
-success against size; thesis figs. 5.1 to 5.8).
+success against size; thesis figs. 5.1 to 5.8), one per scenario's `tables.ScenarioResult`.
 
 Every bar is a stack of the three outcome fractions of its group's trials: held (green), lifted
 then dropped (orange), never lifted (grey), with the success (held) percentage written on top.
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -21,7 +21,11 @@ from matplotlib.patches import Patch
 
 from .config import Config
 from .io import atomic
-from .scene import SIZE_FACTOR
+from .objects import SIZE_FACTOR
+from .trials import SCENARIO_TITLES
+
+if TYPE_CHECKING:
+    from .tables import ScenarioResult
 
 OUTCOME_COLORS = {"hold": "#2e9d4f", "drop": "#f0a030", "fail": "#b8b8b8"}
 OUTCOME_LABELS = {"hold": "held (grab and hold)", "drop": "lifted, then dropped",
@@ -62,10 +66,8 @@ def outcome_legend(fig: Figure) -> None:
     fig.legend(handles=handles, loc="lower center", fontsize="small", ncol=3, frameon=False)
 
 
-def scenario_figure(result, cfg: Config, hand: str) -> Figure:
+def scenario_figure(result: ScenarioResult, cfg: Config, hand: str) -> Figure:
     """The figure of one scenario's ScenarioResult."""
-    from .scenarios import SCENARIO_TITLES
-
     name, rows = result.name, result.groups
     fig = _figure()
     trained = f"hand ({hand}) evolved for the {cfg.object.size} {SHAPE_NAMES[cfg.object.shape]}"
@@ -109,7 +111,7 @@ def scenario_figure(result, cfg: Config, hand: str) -> Figure:
     return fig
 
 
-def _random_angles(fig: Figure, result) -> None:
+def _random_angles(fig: Figure, result: ScenarioResult) -> None:
     ax = fig.add_subplot(projection="polar")
     rows = result.groups
     lo = np.deg2rad([r["angle_lo"] for r in rows])
@@ -128,7 +130,8 @@ def _random_angles(fig: Figure, result) -> None:
                   "dots: trials", fontsize=8)
 
 
-def save_scenario_figure(path: str | Path, result, cfg: Config, hand: str) -> Path:
+def save_scenario_figure(path: str | Path, result: ScenarioResult, cfg: Config,
+                         hand: str) -> Path:
     """Draws `scenario_figure` and writes it as a PNG."""
     fig = scenario_figure(result, cfg, hand)
     return atomic.write_with(path, lambda fh: fig.savefig(fh, format="png"))

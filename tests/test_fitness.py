@@ -11,10 +11,10 @@ from mjx_gripper.fitness import (
     Outcome,
     classify,
     credit,
-    lowest_point,
     sequence_fitness,
     step_fitness,
 )
+from mjx_gripper.objects import lowest_point
 
 R = 0.05  # palm radius, m
 BONUS = 0.1

@@ -7,12 +7,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_gripper import controller as ctl
 from mjx_gripper.config import load_config
 from mjx_gripper.genome import empty_genome, from_fingers, index, num_blocks, random_population
 from mjx_gripper.io.mjcf_export import hand_mjcf
 from mjx_gripper.model import apply_genome_c
-from mjx_gripper.scene import build_model, object_half_sizes
+from mjx_gripper.objects import half_sizes, slide_start, start_pose
+from mjx_gripper.scene import build_model
 from mjx_gripper.types import MAX_DEPTH, N_SLOTS
 
 XML_ATOL = 1e-6  # MJCF prints 6 significant digits
@@ -89,8 +89,8 @@ def test_object_in_sample_0_pose_and_start_keyframe(shape):
     _, idx = build_model(cfg)
     model = mujoco.MjModel.from_xml_string(hand_mjcf(cfg, MIXED))
     angle = np.deg2rad(90.0)  # sample 0 (the sphere's only sample is the first angle too)
-    half = object_half_sizes(shape, cfg.object.size)  # the configured size, not the compiled
-    pose = ctl.object_pose(np, shape, angle, np.zeros(2), half)
+    half = half_sizes(shape, cfg.object.size)  # the configured size, not the compiled
+    pose = start_pose(np, shape, angle, np.zeros(2), half)
     body = named(model, mujoco.mjtObj.mjOBJ_BODY, "object")
     np.testing.assert_allclose(model.body_pos[body], pose[:3], atol=XML_ATOL)
     np.testing.assert_allclose(model.body_quat[body], pose[3:], atol=XML_ATOL)
@@ -101,7 +101,7 @@ def test_object_in_sample_0_pose_and_start_keyframe(shape):
         j = named(model, mujoco.mjtObj.mjOBJ_JOINT, f"hinge_{s}_0")
         assert q[model.jnt_qposadr[j]] == pytest.approx(np.deg2rad(-45.0), abs=XML_ATOL)
     slide = named(model, mujoco.mjtObj.mjOBJ_JOINT, "slide")
-    expected = ctl.slide_start(np, shape, angle, half, idx.palm_height, idx.gap)
+    expected = slide_start(np, shape, angle, half, idx.palm_height, idx.gap)
     assert q[model.jnt_qposadr[slide]] == pytest.approx(float(expected), abs=XML_ATOL)
 
 

@@ -15,11 +15,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from mjx_gripper import controller as ctl
+from mjx_gripper import objects
 from mjx_gripper.config import Config
 from mjx_gripper.genome import Genome, canonicalize
 from mjx_gripper.samples import training_samples
-from mjx_gripper.scene import build_spec, object_half_sizes, palm_gap, palm_start_height
+from mjx_gripper.scene import build_spec
 from mjx_gripper.types import MAX_DEPTH, N_SLOTS
 
 
@@ -43,9 +43,10 @@ def _sample0(cfg: Config):
     samples = training_samples(cfg)
     angle = np.float64(samples.angle[0])
     shape = cfg.object.shape
-    half = object_half_sizes(shape, cfg.object.size) * float(samples.scale[0])
-    pose = ctl.object_pose(np, shape, angle, np.asarray(samples.offset[0], np.float64), half)
-    slide0 = ctl.slide_start(np, shape, angle, half, palm_start_height(cfg), palm_gap(cfg))
+    half = objects.half_sizes(shape, cfg.object.size) * float(samples.scale[0])
+    pose = objects.start_pose(np, shape, angle, np.asarray(samples.offset[0], np.float64), half)
+    slide0 = objects.slide_start(np, shape, angle, half, objects.palm_start_height(cfg),
+                                  objects.palm_gap(cfg))
     return pose, float(slide0)
 
 
