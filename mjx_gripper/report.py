@@ -3,12 +3,12 @@
 A sweep directory holds run directories `<shape>-<size>/seed-<k>/` (sweep.py, evolve.py).
 `write_report(sweep_dir)`:
 
-1. judges every run's best hand (best_genome.json) as the thesis's main experiment did: on its
-   training samples (the configured angles; the sphere one), with no noise, in the run's own
-   world (config.toml), one batched evaluation per object world (also for runs evolved with
-   `fitness.replicas` > 1, whose fitness was the mean over noisy replicas: the judging stays the
-   thesis's); `judging.py` gives each sample hold / drop / fail and each hand a category
-   (held in all samples / lifted in some / never lifted);
+1. judges every run's best hand (`RunDir.best_genome_path`) as the thesis's main experiment
+   did: on its training samples (the configured angles; the sphere one), with no noise, in the
+   run's own world (`RunDir.config_path`), one batched evaluation per object world (also for
+   runs evolved with `fitness.replicas` > 1, whose fitness was the mean over noisy replicas:
+   the judging stays the thesis's); `judging.py` gives each sample hold / drop / fail and each
+   hand a category (held in all samples / lifted in some / never lifted);
 2. writes `hands.csv` (one row per run) and `hand_samples.csv` (one row per run x sample);
 3. draws the thesis's figures as PNGs: `fitness_curves.png` (per object and size: each seed's
    best fitness per generation, thin, and the mean over seeds, thick), `success_breakdown.png`
@@ -25,7 +25,6 @@ A sweep directory holds run directories `<shape>-<size>/seed-<k>/` (sweep.py, ev
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -39,7 +38,7 @@ from .config import SHAPES, SIZES, Config, load_config
 from .fitness import CLASS_NAMES
 from .genome import Genome, describe, load_json, num_blocks, stack
 from .io import atomic
-from .io.run_dir import RunDir
+from .io.run_dir import RunDir, find_run_dirs
 from .judging import (
     ALL,
     CATEGORIES,
@@ -53,15 +52,9 @@ from .judging import (
 )
 from .samples import training_samples
 from .scenario_plots import SHAPE_NAMES
-from .scenarios import (
-    ROBUSTNESS_DIR,
-    SCENARIOS,
-    Evaluators,
-    read_csv,
-    training_angles,
-    world_key,
-    write_csv,
-)
+from .scenarios import Evaluators, world_key
+from .tables import read_csv, write_csv
+from .trials import SCENARIOS, training_angles
 
 CATEGORY_COLORS = {ALL: "#2e9d4f", SOME: "#f0a030", NONE: "#b8b8b8"}
 SIZE_COLORS = {"small": "#8fb3d9", "medium": "#3f7fbf", "large": "#1f3f73"}
@@ -81,9 +74,9 @@ class Run:
     path: Path
     cfg: Config
     genome: Genome
-    fitness: float  # best_genome.json's fitness (the evolution's own evaluation)
+    fitness: float  # the best hand's recorded fitness (the evolution's own evaluation)
     metrics: list[dict[str, Any]]
-    finished: bool  # population.npz written: the evolution reached its last generation
+    finished: bool  # the final population written: the evolution reached its last generation
 
     @property
     def shape(self) -> str:
@@ -99,15 +92,14 @@ class Run:
 
 
 def find_runs(sweep_dir: str | Path) -> list[Run]:
-    """Every run directory under `sweep_dir` (config.toml + best_genome.json + metrics.csv),
-    sorted by shape, size and seed."""
+    """Every run directory under `sweep_dir` (with its config, best hand and metrics), sorted
+    by shape, size and seed."""
     runs = []
-    for hand in sorted(Path(sweep_dir).rglob("best_genome.json")):
-        rd = RunDir(hand.parent)
+    for rd in find_run_dirs(sweep_dir):
         if not rd.config_path.exists() or not rd.metrics_path.exists():
             continue
-        record = json.loads(hand.read_text())
-        runs.append(Run(rd.path, load_config(rd.config_path), load_json(hand),
+        record = rd.read_best_genome()
+        runs.append(Run(rd.path, load_config(rd.config_path), load_json(rd.best_genome_path),
                         float(record.get("fitness", float("nan"))), rd.read_metrics(),
                         rd.population_path.exists()))
     order = {s: i for i, s in enumerate(SHAPES)}
@@ -155,7 +147,7 @@ def robustness_tables(runs: Sequence[Run]) -> dict[str, list[dict[str, Any]]]:
     out: dict[str, list[dict[str, Any]]] = {}
     for r in runs:
         for name in SCENARIOS:
-            path = r.path / ROBUSTNESS_DIR / f"{name}.csv"
+            path = RunDir(r.path).robustness_csv(name)
             if path.exists():
                 for row in read_csv(path):
                     out.setdefault(name, []).append(
@@ -466,8 +458,10 @@ def write_report(sweep_dir: str | Path, backend: str | None = None,
     sweep_dir = Path(sweep_dir)
     runs = find_runs(sweep_dir)
     if not runs:
-        raise FileNotFoundError(f"{sweep_dir}: no run directories (<shape>-<size>/seed-<k>/ "
-                                "with config.toml, best_genome.json, metrics.csv)")
+        rd = RunDir("<shape>-<size>/seed-<k>")
+        raise FileNotFoundError(f"{sweep_dir}: no run directories ({rd.path}/ with "
+                                f"{rd.config_path.name}, {rd.best_genome_path.name}, "
+                                f"{rd.metrics_path.name})")
     own = evaluators is None
     evaluators = Evaluators(backend) if own else evaluators
     try:

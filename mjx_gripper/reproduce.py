@@ -37,12 +37,11 @@ from .config import (
     SIZES,
     Config,
     ConfigError,
-    load_config,
     parse_sets,
     to_dict,
 )
 from .io import atomic
-from .io.run_dir import default_run_dir
+from .io.run_dir import RunDir, default_run_dir, grid_run_dirs
 from .judging import (
     ALL,
     CATEGORY_LABELS,
@@ -226,7 +225,7 @@ def pending_env_steps(cfgs: Sequence[Config]) -> tuple[int, int]:
             continue
         done = 0
         if status == "partial":
-            done = checkpoint.read_info(run_dir / "checkpoint")["generation"] + 1
+            done = checkpoint.read_info(RunDir(run_dir).checkpoint_dir)["generation"] + 1
         runs += 1
         steps += (max(cfg.ga.num_generations - done, 0) * run_worlds(cfg)
                   * cfg.world.num_steps)
@@ -322,7 +321,7 @@ def check_profile_dir(pdir: Path) -> None:
     if not pdir.is_dir():
         raise ProfileError(f"{pdir}: no such profile directory (evolve it first, without "
                            "--report-only)")
-    if not any(pdir.glob("*-*/seed-*/best_genome.json")):
+    if not any(rd.best_genome_path.exists() for rd in grid_run_dirs(pdir)):
         raise ProfileError(f"{pdir}: no run directories (<shape>-<size>/seed-<k>/)")
 
 
@@ -498,7 +497,7 @@ def rises_with_size(blocks: dict[tuple[str, str], list[int]], shape: str) -> str
 
 def read_profile(pdir: Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """(hands.csv rows, hand_samples.csv rows) of a judged profile directory."""
-    from .scenarios import read_csv
+    from .tables import read_csv
 
     for name in ("hands.csv", "hand_samples.csv"):
         if not (pdir / name).exists():
@@ -531,14 +530,15 @@ class Budget:
 
 def run_configs(pdir: Path) -> dict[tuple[str, str, int], tuple[Config, str]]:
     """(config, backend that ran it) of each run directory of a profile, by (shape, size,
-    seed); the backend from meta.json, else the config's."""
+    seed); the backend from its meta, else the config's."""
     out = {}
-    for path in sorted(pdir.glob("*-*/seed-*/config.toml")):
-        cfg = load_config(path)
-        meta = path.parent / "meta.json"
+    for rd in grid_run_dirs(pdir):
+        if not rd.config_path.exists():
+            continue
+        cfg = rd.read_config()
         backend = cfg.run.backend
-        if meta.exists():
-            backend = json.loads(meta.read_text()).get("backend", backend)
+        if rd.meta_path.exists():
+            backend = rd.read_meta().get("backend", backend)
         out[(cfg.object.shape, cfg.object.size, cfg.run.seed)] = (cfg, backend)
     return out
 

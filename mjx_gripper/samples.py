@@ -44,7 +44,7 @@ def training_samples(cfg: Config) -> Samples:
     return make_samples(np.deg2rad(np.asarray(angles, np.float32)))
 
 
-REPLICA_STREAM = 0x5245504C  # ours: "REPL"; robustness scenarios use streams 0..4 (scenarios.py)
+REPLICA_STREAM = 0x5245504C  # ours: "REPL"; robustness scenarios use streams 0..4 (trials.py)
 REPLICA_KEYS = ("replicas", "replica_angle_noise", "replica_offset_noise")  # in [fitness]
 
 

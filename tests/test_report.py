@@ -6,7 +6,6 @@ import pytest
 from mjx_gripper.config import SHAPES, SIZES, load_config
 from mjx_gripper.fitness import CLASS_NAMES
 from mjx_gripper.judging import categorize
-from mjx_gripper.scenarios import read_csv
 from mjx_gripper.sweep import (
     SweepError,
     aggregate,
@@ -18,6 +17,7 @@ from mjx_gripper.sweep import (
     sweep_configs,
     worker_setting,
 )
+from mjx_gripper.tables import read_csv
 
 BUDGET = {"ga.population_size": 10, "ga.elite_fraction": 0.2, "ga.num_generations": 2,
           "world.num_steps": 400}
@@ -176,6 +176,7 @@ def test_worker_setting_deals_gpus_round_robin_and_shares_memory_only_when_share
     assert worker_setting(0, 2, [], env, {"run.num_threads": 3})[1] == {}
 
 
+@pytest.mark.slow  # two worker processes: the slower tier
 def test_sweep_in_two_worker_processes_equals_one_process(sweep, tmp_path):
     """Each of the 2 sphere seeds evolves in its own process (python -m
     mjx_gripper.sweep_worker): the same run files as the one-process fixture."""

@@ -30,7 +30,7 @@ from mjx_gripper.reproduce import (
     profile_numbers,
     write_comparison,
 )
-from mjx_gripper.scenarios import read_csv, write_csv
+from mjx_gripper.tables import read_csv, write_csv
 
 REPO = Path(__file__).resolve().parent.parent
 VARIANT = "strict=configs/default.toml:fitness.held_height=0.03"

@@ -8,8 +8,17 @@
       best_genome.json     best hand so far (genome.to_dict + fitness + generation)
       population.npz       final population (active, length, height) and fitness
       plots/fitness.png    fitness curve
+      plots/hand.png       picture of the best hand mid-grasp (`mjx-gripper render`, render.py)
       best_hand.xml        standalone MJCF of the best hand (io/mjcf_export.py)
       checkpoint/          state.npz + state.json (io/checkpoint.py)
+      robustness/          the robustness scenarios (`mjx-gripper robustness`, scenarios.py):
+        <scenario>.csv         one row per group (tables.GROUP_FIELDS)
+        <scenario>_trials.csv  one row per trial (tables.TRIAL_FIELDS)
+        <scenario>.png         the scenario's figure (scenario_plots.py)
+        summary.json           every scenario's overall counts, groups and wall time
+
+`RunDir` owns these paths: no other module spells a name of this layout, and constructing a
+`RunDir` touches nothing on disk (only `start`, `resume` and the writers do).
 
 Every file is written atomically (io/atomic.py). metrics.csv is the one append-only file: each
 row goes out in one write and is fsynced; a reader drops an unfinished last line, and a resume
@@ -42,9 +51,8 @@ INT_FIELDS = ("generation", "best_blocks", "num_unstable")
 RESUMABLE_KEYS = ("ga.num_generations", "run.checkpoint_every", "run.num_threads",
                   "run.out_dir", "run.backend", "run.reuse_fitness")
 VERSIONED_PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy", "warp-lang")
-RUN_FILES = ("config.toml", "meta.json", "metrics.csv", "best_genome.json", "population.npz",
-             "best_hand.xml")
-RUN_DIRS = ("best", "plots", "checkpoint")
+BEST_GENOME_FILE = "best_genome.json"  # also what marks a folder as a run directory
+BEST_PREFIX = "gen_"  # best/gen_XXXX.json
 
 
 class RunDirError(RuntimeError):
@@ -52,9 +60,20 @@ class RunDirError(RuntimeError):
 
 
 def default_run_dir(cfg: Config) -> Path:
-    """runs/<shape>-<size>/seed-<k> under cfg.run.out_dir."""
+    """runs/<shape>-<size>/seed-<k> under cfg.run.out_dir (found again by `grid_run_dirs`)."""
     o = cfg.object
     return Path(cfg.run.out_dir) / f"{o.shape}-{o.size}" / f"seed-{cfg.run.seed}"
+
+
+def grid_run_dirs(out_dir: str | Path) -> list[RunDir]:
+    """The folders `default_run_dir` places under `out_dir` (<shape>-<size>/seed-<k>), sorted;
+    whether each holds a run is for the caller to check (e.g. `config_path.exists()`)."""
+    return [RunDir(p) for p in sorted(Path(out_dir).glob("*-*/seed-*"))]
+
+
+def find_run_dirs(root: str | Path) -> list[RunDir]:
+    """Every run directory at any depth under `root` (a folder holding a best hand), sorted."""
+    return [RunDir(p.parent) for p in sorted(Path(root).rglob(BEST_GENOME_FILE))]
 
 
 def resume_mismatches(stored: Config, cfg: Config) -> list[str]:
@@ -139,7 +158,10 @@ def make_meta(cfg: Config, backend: str, device: str, argv: list[str] | None = N
 
 
 class RunDir:
-    """Paths and writers of one run directory."""
+    """Paths, readers and writers of one run directory (module docstring: its layout).
+
+    Constructing one only stores the path: nothing is read, created or checked.
+    """
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
@@ -148,25 +170,41 @@ class RunDir:
     meta_path = property(lambda self: self.path / "meta.json")
     metrics_path = property(lambda self: self.path / "metrics.csv")
     best_dir = property(lambda self: self.path / "best")
-    best_genome_path = property(lambda self: self.path / "best_genome.json")
+    best_genome_path = property(lambda self: self.path / BEST_GENOME_FILE)
     population_path = property(lambda self: self.path / "population.npz")
     plots_dir = property(lambda self: self.path / "plots")
-    fitness_plot_path = property(lambda self: self.path / "plots" / "fitness.png")
+    fitness_plot_path = property(lambda self: self.plots_dir / "fitness.png")
+    hand_picture_path = property(lambda self: self.plots_dir / "hand.png")
     hand_xml_path = property(lambda self: self.path / "best_hand.xml")
     checkpoint_dir = property(lambda self: self.path / "checkpoint")
+    robustness_dir = property(lambda self: self.path / "robustness")
+    robustness_summary_path = property(lambda self: self.robustness_dir / "summary.json")
 
     def best_path(self, generation: int) -> Path:
         """best/gen_XXXX.json for one generation."""
-        return self.best_dir / f"gen_{generation:04d}.json"
+        return self.best_dir / f"{BEST_PREFIX}{generation:04d}.json"
+
+    def robustness_csv(self, scenario: str) -> Path:
+        """robustness/<scenario>.csv: the scenario's table, one row per group."""
+        return self.robustness_dir / f"{scenario}.csv"
+
+    def robustness_trials_csv(self, scenario: str) -> Path:
+        """robustness/<scenario>_trials.csv: the scenario's table, one row per trial."""
+        return self.robustness_dir / f"{scenario}_trials.csv"
+
+    def robustness_figure_path(self, scenario: str) -> Path:
+        """robustness/<scenario>.png: the scenario's figure."""
+        return self.robustness_dir / f"{scenario}.png"
 
     # ---------------------------------------------------------------- start and resume
 
     def start(self, cfg: Config, meta: dict) -> None:
         """Prepares a fresh run: clears an earlier run's files, writes config, meta, CSV header."""
-        for name in RUN_FILES:
-            (self.path / name).unlink(missing_ok=True)
-        for name in RUN_DIRS:
-            shutil.rmtree(self.path / name, ignore_errors=True)
+        for path in (self.config_path, self.meta_path, self.metrics_path, self.best_genome_path,
+                     self.population_path, self.hand_xml_path):
+            path.unlink(missing_ok=True)
+        for path in (self.best_dir, self.plots_dir, self.checkpoint_dir):
+            shutil.rmtree(path, ignore_errors=True)
         self.path.mkdir(parents=True, exist_ok=True)
         atomic.remove_stale_temps(self.path)
         self.best_dir.mkdir()
@@ -183,8 +221,8 @@ class RunDir:
             atomic.remove_stale_temps(folder)
         rows = [r for r in self.read_metrics() if r["generation"] <= generation]
         self.write_metrics(rows)
-        for path in self.best_dir.glob("gen_*.json"):
-            if int(path.stem.removeprefix("gen_")) > generation:
+        for path in self.best_dir.glob(f"{BEST_PREFIX}*.json"):
+            if int(path.stem.removeprefix(BEST_PREFIX)) > generation:
                 path.unlink()
         atomic.write_text(self.config_path, to_toml(cfg))
         meta = self.read_meta()
@@ -206,6 +244,10 @@ class RunDir:
     def read_meta(self) -> dict:
         """The run's meta.json."""
         return json.loads(self.meta_path.read_text())
+
+    def read_best_genome(self) -> dict:
+        """best_genome.json's record: the best hand (genome.to_dict), fitness, generation."""
+        return json.loads(self.best_genome_path.read_text())
 
     # ---------------------------------------------------------------------- metrics
 
