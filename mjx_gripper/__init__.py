@@ -17,7 +17,7 @@ _EXPORTS = {
     "fitness_samples": "samples",
     "Evaluator": "evaluation", "Evaluation": "evaluation",
     "Outcome": "fitness", "classify": "fitness",
-    "EvolutionState": "evolve", "run": "evolve", "run_many": "evolve",
+    "EvolutionState": "evolve", "run": "runner", "run_many": "runner",
     "run_robustness": "scenarios", "run_sweep": "sweep", "write_report": "report",
 }
 __all__ = sorted(_EXPORTS)

@@ -16,8 +16,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from mjx_gripper.backends import CHOICES as BACKEND_CHOICES
 from mjx_gripper.config import (
-    BACKENDS,
     SHAPES,
     SIZES,
     Config,
@@ -107,7 +107,7 @@ def add_evolve_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--population", metavar="N",
                    help="hands per generation, a multiple of the number of elites "
                         "(ga.population_size; thesis 100)")
-    p.add_argument("--backend", choices=BACKENDS,
+    p.add_argument("--backend", choices=BACKEND_CHOICES,
                    help="simulator: warp (MJX with MuJoCo Warp, fastest on an NVIDIA GPU, not "
                         "bit-reproducible), mjx (MJX's JAX backend), mujoco (MuJoCo C on all CPU "
                         "cores) or auto (warp on an NVIDIA GPU with warp-lang, else mjx on a "
@@ -131,7 +131,7 @@ def add_evolve_arguments(p: argparse.ArgumentParser) -> None:
 
 def evolve_config(args: argparse.Namespace) -> tuple[Config, Path]:
     """The validated config and run directory of `evolve`'s arguments (no jax import)."""
-    from mjx_gripper.io.run_dir import default_run_dir
+    from mjx_gripper.io.run_dir import RunDir, default_run_dir
 
     overrides: dict[str, Any] = {field: getattr(args, option)
                                  for option, field in EVOLVE_FIELDS.items()
@@ -139,7 +139,7 @@ def evolve_config(args: argparse.Namespace) -> tuple[Config, Path]:
     overrides.update(parse_sets(args.sets))
     cfg = load_config(args.config, overrides)
     run_dir = Path(args.run_dir) if args.run_dir else default_run_dir(cfg)
-    stored = run_dir / "config.toml"
+    stored = RunDir(run_dir).config_path
     if args.resume and args.config is None and stored.exists():
         cfg = load_config(stored, overrides)  # the run's own settings, then the options
         run_dir = Path(args.run_dir) if args.run_dir else default_run_dir(cfg)
@@ -170,8 +170,9 @@ def evolve_command(args: argparse.Namespace) -> int:
     with quiet_imports():
         import mujoco.mjx  # noqa: F401  (see quiet_imports)
 
-        from mjx_gripper import evolve
+        from mjx_gripper import runner
         from mjx_gripper.evaluation import Evaluator
+        from mjx_gripper.evolve import best_summary
         from mjx_gripper.io import checkpoint
         from mjx_gripper.io.run_dir import RunDir, RunDirError, check_run_dir
         from mjx_gripper.samples import training_samples
@@ -183,9 +184,10 @@ def evolve_command(args: argparse.Namespace) -> int:
         return fail(prog, str(e))
     evaluator = Evaluator(cfg)
     ga, num_samples = cfg.ga, training_samples(cfg).num_samples
-    say(f"backend {evaluator.backend} on {evolve.device_name(evaluator.backend, cfg)}")
-    if evolve.bit_reproducible(evaluator.backend) is False:
-        say(evolve.not_reproducible_note(evaluator.backend))
+    backend = evaluator.backend
+    say(f"backend {backend.name} on {backend.device}")
+    if backend.reproducibility_note:
+        say(backend.reproducibility_note)
     say(f"object {cfg.object.size} {cfg.object.shape}, seed {cfg.run.seed}: "
         f"{ga.population_size} hands x {num_samples} sample{'s' if num_samples > 1 else ''} x "
         + (f"{cfg.fitness.replicas} noisy replicas x " if cfg.fitness.replicas > 1 else "")
@@ -195,7 +197,7 @@ def evolve_command(args: argparse.Namespace) -> int:
     if hint:
         say(hint)
     try:
-        state, run_dir = evolve.run(cfg, run_dir, resume=args.resume, progress=say,
+        state, run_dir = runner.run(cfg, run_dir, resume=args.resume, progress=say,
                                     evaluator=evaluator)
     except RunDirError as e:
         return fail(prog, str(e))
@@ -206,7 +208,7 @@ def evolve_command(args: argparse.Namespace) -> int:
     finally:
         evaluator.close()
     say(f"run dir {run_dir}")
-    say(evolve.best_summary(state))
+    say(best_summary(state))
     return 0
 
 
@@ -215,26 +217,31 @@ def evolve_command(args: argparse.Namespace) -> int:
 
 def _run_dir_problem(run_dir: Path) -> str | None:
     """Why `run_dir` is not a usable run directory (no jax import), or None."""
-    for name in ("config.toml", "best_genome.json"):
-        if not (run_dir / name).exists():
-            return (f"{run_dir}: no {name}; expected a run directory "
+    from mjx_gripper.io.run_dir import RunDir
+
+    rd = RunDir(run_dir)
+    for path in (rd.config_path, rd.best_genome_path):
+        if not path.exists():
+            return (f"{run_dir}: no {path.name}; expected a run directory "
                     "(e.g. runs/sphere-medium/seed-0)")
     try:
-        load_config(run_dir / "config.toml")
+        rd.read_config()
     except ConfigError as e:
-        return f"{run_dir / 'config.toml'}: {e}"
+        return f"{rd.config_path}: {e}"
     return None
 
 
 def add_robustness_arguments(p: argparse.ArgumentParser) -> None:
-    from mjx_gripper.scenarios import DEFAULT_TRIALS, SCENARIOS
+    from mjx_gripper.io.run_dir import RunDir
+    from mjx_gripper.trials import DEFAULT_TRIALS, SCENARIOS
 
+    rd = RunDir("DIR")
     p.add_argument("--run", required=True, metavar="DIR", help="run directory whose best hand "
-                   "(best_genome.json) is tested, in its config (config.toml)")
+                   f"({rd.best_genome_path}) is tested, in its config ({rd.config_path})")
     p.add_argument("--trials", type=int, default=DEFAULT_TRIALS, metavar="N",
                    help=f"trials per angle, random angles, and sizes (default {DEFAULT_TRIALS}, "
                         "the thesis's)")
-    p.add_argument("--backend", choices=BACKENDS, help="simulator (default: the run's)")
+    p.add_argument("--backend", choices=BACKEND_CHOICES, help="simulator (default: the run's)")
     p.add_argument("--seed", type=int, default=0, metavar="K", help="noise seed (default 0)")
     p.add_argument("--scenarios", nargs="+", choices=SCENARIOS, default=list(SCENARIOS),
                    metavar="NAME", help=f"which scenarios (default all: {', '.join(SCENARIOS)})")
@@ -246,6 +253,8 @@ def add_robustness_arguments(p: argparse.ArgumentParser) -> None:
          "(writes RUN/robustness/)", add_robustness_arguments)
 def robustness_command(args: argparse.Namespace) -> int:
     """`mjx-gripper robustness --run DIR`: scenarios.run_robustness."""
+    from mjx_gripper.io.run_dir import RunDir
+
     prog = "mjx-gripper robustness"
     run_dir = Path(args.run)
     problem = _run_dir_problem(run_dir)
@@ -256,17 +265,17 @@ def robustness_command(args: argparse.Namespace) -> int:
     overrides = {}
     if args.steps is not None:
         try:
-            load_config(run_dir / "config.toml", {"world.num_steps": args.steps})
+            load_config(RunDir(run_dir).config_path, {"world.num_steps": args.steps})
         except ConfigError as e:
             return fail(prog, str(e))
         overrides["world.num_steps"] = args.steps
     with quiet_imports():
         import mujoco.mjx  # noqa: F401  (see quiet_imports)
 
-        from mjx_gripper.scenarios import ROBUSTNESS_DIR, run_robustness
+        from mjx_gripper.scenarios import run_robustness
     run_robustness(run_dir, trials=args.trials, backend=args.backend, seed=args.seed,
                    scenarios=args.scenarios, overrides=overrides, progress=say)
-    say(f"wrote {run_dir / ROBUSTNESS_DIR}")
+    say(f"wrote {RunDir(run_dir).robustness_dir}")
     return 0
 
 
@@ -291,7 +300,7 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
                    help="override any config field of every run; repeatable")
     p.add_argument("--config", metavar="PATH", help="base TOML config (default "
                                                     "configs/default.toml)")
-    p.add_argument("--backend", choices=BACKENDS, help="simulator (default: the config's)")
+    p.add_argument("--backend", choices=BACKEND_CHOICES, help="simulator (default: the config's)")
     p.add_argument("--robustness", type=int, default=0, metavar="TRIALS",
                    help="also run the robustness scenarios on every best hand with this many "
                         "trials (default 0: no)")
@@ -350,7 +359,7 @@ def sweep_command(args: argparse.Namespace) -> int:
 def add_report_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sweep", required=True, metavar="DIR",
                    help="sweep directory (holding <shape>-<size>/seed-<k>/ run directories)")
-    p.add_argument("--backend", choices=BACKENDS,
+    p.add_argument("--backend", choices=BACKEND_CHOICES,
                    help="simulator for judging the hands (default: each run's)")
 
 
@@ -408,7 +417,7 @@ def add_reproduce_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override any config field of every profile's runs (before each "
                         "profile's own overrides); repeatable")
-    p.add_argument("--backend", choices=BACKENDS,
+    p.add_argument("--backend", choices=BACKEND_CHOICES,
                    help="simulator of the evolution and judging (default: the configs')")
     p.add_argument("--workers", type=int, default=1, metavar="N",
                    help="evolve each profile in N processes, one per visible NVIDIA GPU "
@@ -471,10 +480,12 @@ def reproduce_command(args: argparse.Namespace) -> int:
 
 
 def add_render_arguments(p: argparse.ArgumentParser) -> None:
+    from mjx_gripper.io.run_dir import RunDir
+
     p.add_argument("--run", required=True, metavar="DIR", help="run directory")
     p.add_argument("--out", metavar="PNG",
-                   help="picture to write (default RUN/plots/hand.png; the filmstrip goes "
-                        "beside it as <name>_filmstrip.png)")
+                   help=f"picture to write (default {RunDir('DIR').hand_picture_path}; the "
+                        "filmstrip goes beside it as <name>_filmstrip.png)")
     p.add_argument("--angle", type=float, metavar="DEG",
                    help="object angle about x (default: training sample 0)")
     p.add_argument("--no-filmstrip", action="store_true", help="only the mid-grasp picture")
@@ -508,34 +519,30 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     add_arguments(p)
 
 
-@command("bench", "time the MJX rollout per batch size against the MuJoCo C peer "
-         "(writes benchmarks/results/<device>-<date>.json)", add_bench_arguments)
+@command("bench", "time the rollout per batch size against the MuJoCo C peer; --check: the "
+         "backends' outcome classes against MuJoCo C; --evolve: seconds a generation "
+         "(writes benchmarks/results/<device>-*.json)", add_bench_arguments)
 def bench_command(args: argparse.Namespace) -> int:
-    """`mjx-gripper bench`: bench.run_bench."""
+    """`mjx-gripper bench`: bench.run_bench, bench.run_check (--check) or bench.run_evolve
+    (--evolve)."""
     prog = "mjx-gripper bench"
+    from mjx_gripper.bench import options  # no jax import
+
     try:
-        batches = [int(x) for x in str(args.batches).split(",") if x]
-        if not batches or min(batches) < 1:
-            raise ValueError
-    except ValueError:
-        return fail(prog, f"--batches {args.batches!r}: expected positive integers, e.g. "
-                          "400,4000,16000")
-    if args.steps < 1 or args.peer < 0:
-        return fail(prog, "--steps must be >= 1 and --peer >= 0")
-    try:
-        overrides = {"object.shape": args.object, "object.size": args.size,
+        opts = options(args)
+        overrides = {"object.shape": opts["object"], "object.size": opts["size"],
                      **parse_sets(args.sets)}
         cfg = load_config(overrides=overrides)
-    except (ConfigError, UsageError) as e:
+    except (ValueError, UsageError) as e:  # ConfigError is a ValueError
         return fail(prog, str(e))
     with quiet_imports():
-        from mjx_gripper.bench import bench_backends, run_bench
+        from mjx_gripper.bench import bench_backends, evolve_backend, run_options
     try:
-        backends = bench_backends(args.backend)
+        backend = (evolve_backend(args.backend) if opts["mode"] == "evolve"
+                   else ",".join(bench_backends(args.backend)))
     except ValueError as e:
         return fail(prog, str(e))
-    run_bench(cfg, batch_sizes=tuple(batches), num_steps=args.steps, peer_worlds=args.peer,
-              out_dir=args.out, time_budget_s=args.budget, backend=",".join(backends))
+    run_options(cfg, opts, backend, out_dir=args.out, log=say)
     return 0
 
 

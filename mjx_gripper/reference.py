@@ -60,11 +60,12 @@ def load_reference_hands(path: str | Path = REFERENCE_FILE) -> dict[str, Referen
     return hands
 
 
-def reference_worlds(cfg, names, n_random: int = 0, seed: int = 11) -> tuple[np.ndarray, ...]:
-    """Flat world arrays (Evaluator.worlds' arguments, gap left to the config) for the named
-    reference hands then `n_random` bench hands (`bench.bench_hands`), object at angle 0, no
-    offset, the compiled size."""
+def reference_worlds(cfg, names, n_random: int = 0, seed: int = 11):
+    """Worlds (`worlds.Worlds`) of the named reference hands then `n_random` bench hands
+    (`bench.bench_hands`), object at angle 0, no offset, the compiled size, the config's gap."""
     from .bench import bench_hands
+    from .objects import palm_gap
+    from .worlds import as_worlds
 
     hands = load_reference_hands()
     a, ln, h = bench_hands(cfg, n_random, seed=seed)
@@ -72,5 +73,5 @@ def reference_worlds(cfg, names, n_random: int = 0, seed: int = 11) -> tuple[np.
     length = np.concatenate([np.stack([hands[n].length for n in names]), ln])
     height = np.concatenate([np.stack([hands[n].height for n in names]), h])
     w = len(active)
-    return (active, length, height, np.zeros(w, np.float32), np.zeros((w, 2), np.float32),
-            np.ones(w, np.float32))
+    return as_worlds(active, length, height, np.zeros(w), np.zeros((w, 2)), np.ones(w),
+                     np.full(w, palm_gap(cfg)))

@@ -1,13 +1,15 @@
 """A picture of the best hand (SPEC 'Figures users expect': "a picture of the best hand").
 
 The hand is simulated alone in MuJoCo C (the model holding only its active blocks,
-`mujoco_c.build_hand_model_c`, and the thesis's script, `MujocoRollout.simulate`, recording the
-physics state every control period) and drawn with MuJoCo's offscreen renderer
+`scene.build_hand_sensor_model`, and the thesis's script, `MujocoC.simulate_models`, recording
+the physics state every control period) and drawn with MuJoCo's offscreen renderer
 (`mujoco.Renderer`) from a camera looking at the hand and the object:
 
-- `hand.png`: one frame mid-grasp, during the lift (60% of the way through it);
-- `hand_filmstrip.png`: four panels: the object appears under the open hand, first contact
-  (or the lift's start if no block touches it), mid-lift, the end.
+- the picture (by default the run directory's `RunDir.hand_picture_path`): one frame
+  mid-grasp, during the lift (60% of the way through it);
+- its filmstrip beside it (`filmstrip_path`: `<name>_filmstrip.png`): four panels: the object
+  appears under the open hand, first contact (or the lift's start if no block touches it),
+  mid-lift, the end.
 
 The drawing model is the same scene with a chequered floor and softer lights added; those
 change no physics, so the recorded states apply to it unchanged.
@@ -31,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from .io.run_dir import RunDir
+
 GL_BACKENDS = ("egl", "osmesa")
 EXIT_NO_GL = 3  # the child's exit status when it cannot make an OpenGL context
 WIDTH, HEIGHT = 640, 480  # px, the scene's offscreen buffer (scene.build_spec)
@@ -39,8 +43,8 @@ MID_LIFT = 0.6  # the main frame: this far through the lift
 
 def render_run(run_dir: str | Path, out: str | Path | None = None, filmstrip: bool = True,
                angle_deg: float | None = None, timeout: float = 600.0) -> list[Path]:
-    """Renders a run's best hand mid-grasp (default run_dir/plots/hand.png, and
-    hand_filmstrip.png beside it); returns the PNGs written.
+    """Renders a run's best hand mid-grasp (default RunDir.hand_picture_path, and its
+    filmstrip beside it); returns the PNGs written.
 
     Runs in a child process with MUJOCO_GL set (module doc); raises RuntimeError with each
     back end's error if none can draw.
@@ -49,7 +53,7 @@ def render_run(run_dir: str | Path, out: str | Path | None = None, filmstrip: bo
 
     run_dir = Path(run_dir)
     load_run(run_dir)  # a missing or broken run directory fails here, not in the child
-    out = Path(out) if out is not None else run_dir / "plots" / "hand.png"
+    out = Path(out) if out is not None else RunDir(run_dir).hand_picture_path
     cmd = [sys.executable, "-m", "mjx_gripper.render", "--run", str(run_dir), "--out", str(out)]
     if not filmstrip:
         cmd.append("--no-filmstrip")
@@ -73,7 +77,7 @@ def render_run(run_dir: str | Path, out: str | Path | None = None, filmstrip: bo
 
 
 def filmstrip_path(out: str | Path) -> Path:
-    """hand.png -> hand_filmstrip.png."""
+    """<name>.png -> <name>_filmstrip.png."""
     out = Path(out)
     return out.with_name(out.stem + "_filmstrip" + out.suffix)
 
@@ -84,29 +88,31 @@ def filmstrip_path(out: str | Path) -> Path:
 def simulate_hand(cfg, genome, angle: float, offset=(0.0, 0.0)) -> dict[str, Any]:
     """One hand in one sample on MuJoCo C, recorded every control period.
 
-    The model holds only the hand's active blocks (`mujoco_c.build_hand_model_c`); a hand
+    The model holds only the hand's active blocks (`scene.build_hand_sensor_model`); a hand
     with no block at all runs on the superset with every block parked (the model the
     evolution evaluated), since the reduced model of an empty hand has no contact sensors.
 
     Returns dict: model (the simulated MjModel), idx, reduced (bool, the hand-only model),
     states float64[K, nstate] (full physics), times float[K] s, outcome (Outcome, [1]).
     """
-    from .mujoco_c import MujocoRollout, build_hand_model_c
+    from .backends.mujoco_c import MujocoC
+    from .scene import build_hand_sensor_model
+    from .worlds import as_worlds
 
     active = np.asarray(genome.active, bool)
     length = np.asarray(genome.length, np.float64)
     height = np.asarray(genome.height, np.float64)
-    roll = MujocoRollout(cfg, num_threads=1)
+    roll = MujocoC(cfg, num_threads=1)
     reduced = bool(active.any())
     if reduced:
-        model, idx = build_hand_model_c(cfg, active, length, height)
+        model, idx = build_hand_sensor_model(cfg, active, length, height)
     else:
         model, idx = roll.hand_model(active, length, height, np.float32(1.0)), roll.idx
     record: list = []
+    world = as_worlds(active[None], length[None], height[None], [angle],
+                      np.reshape(offset, (1, 2)), [1.0], [idx.gap])
     try:
-        outcome = roll.simulate([model], idx, active[None], np.array([angle]),
-                                np.asarray(offset, np.float64).reshape(1, 2), np.ones(1),
-                                record=record)
+        outcome = roll.simulate_models([model], idx, world, record=record)
     finally:
         roll.close()
     states = np.stack([s[0] for s, _ in record])
@@ -312,7 +318,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .scenarios import load_run
 
     cfg, genome, _ = load_run(args.run)
-    out = Path(args.out) if args.out else Path(args.run) / "plots" / "hand.png"
+    out = Path(args.out) if args.out else RunDir(args.run).hand_picture_path
     try:
         import mujoco
 

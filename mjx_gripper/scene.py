@@ -29,99 +29,13 @@ import functools
 import mujoco
 import numpy as np
 
+from . import objects
 from .config import Config
 from .types import MAX_DEPTH, N_SLOTS
 
 PARK_XY = (3.0, 0.0)  # m, where the object waits (on the ground, far away) until it appears
 MESH_SIDES_CYLINDER = 16  # MJX warns above 20 vertices on a face
 MESH_SIDES_PALM = 12
-
-# Large object dimensions, m (ours: can-like; SPEC 'object sizes').
-LARGE = {
-    "sphere": {"radius": 0.05},
-    "capsule": {"radius": 0.033, "length": 0.122},  # total length, caps included
-    "cylinder": {"radius": 0.033, "length": 0.122},
-    "box": {"x": 0.066, "y": 0.044, "z": 0.122},  # z = long axis (vertical at 0 deg)
-}
-SIZE_FACTOR = {"large": 1.0, "medium": 0.75, "small": 0.5}
-
-
-def object_half_sizes(shape: str, size: str, scale: float = 1.0) -> np.ndarray:
-    """Half extents used by `fitness.lowest_point`: sphere (r,0,0), capsule/cylinder (r, half
-    length of the straight part or of the whole cylinder, 0), box (hx, hy, hz); m."""
-    k = SIZE_FACTOR[size] * scale
-    d = LARGE[shape]
-    if shape == "sphere":
-        return np.array([d["radius"] * k, 0.0, 0.0])
-    if shape == "capsule":
-        r = d["radius"] * k
-        return np.array([r, d["length"] * k / 2 - r, 0.0])
-    if shape == "cylinder":
-        return np.array([d["radius"] * k, d["length"] * k / 2, 0.0])
-    return np.array([d["x"] * k / 2, d["y"] * k / 2, d["z"] * k / 2])
-
-
-def object_width(shape: str, size: str, scale: float = 1.0) -> float:
-    """The object's grasp width, m: its diameter (sphere, capsule, cylinder) or the box's x side
-    (6.6 cm at large, the can's diameter)."""
-    h = object_half_sizes(shape, size, scale)
-    return float(2 * h[0])
-
-
-def object_top(xp, shape: str, half_sizes, angle):
-    """Height of the object's highest point when its lowest point is on the ground, m.
-
-    The shapes are centrally symmetric, so the top is twice the centre height; xp is numpy or
-    jax.numpy (angle [...], half_sizes [..., 3])."""
-    from .fitness import lowest_point
-
-    s, c = xp.sin(angle), xp.cos(angle)
-    rot_zz = xp.stack([xp.zeros_like(s), s, c], -1)
-    return -2.0 * lowest_point(xp, shape, xp.zeros_like(s), rot_zz, half_sizes)
-
-
-def palm_gap(cfg: Config) -> float:
-    """Gap between the palm's underside and the object's top at the start, m (ours).
-
-    The same in every sample: the palm starts that far above the top of the object *in its
-    sample pose*. Two rules (`world.gap_rule`, docs/physics.md):
-    - "width": gap = max(gap_min, gap_factor x object width). With gap_factor 1.6, a large
-      sphere is reachable only by three-block fingers, a medium one best by mixed two- and
-      three-block fingers and a small one by shorter fingers, the morphologies the thesis
-      evolved (15, 12 and 8 blocks): the rule was chosen with the thesis's answer in view.
-    - "fixed": gap = gap_fixed for every shape and size, a rule that knows no answer.
-    """
-    return _gap(cfg, object_width(cfg.object.shape, cfg.object.size))
-
-
-def _gap(cfg: Config, width: float) -> float:
-    w = cfg.world
-    if w.gap_rule == "fixed":
-        return w.gap_fixed
-    return max(w.gap_min, w.gap_factor * width)
-
-
-def compiled_size(cfg: Config) -> str:
-    """The object size a superset model is compiled with: 'large' for every shape but the
-    cylinder (a mesh, whose size MJX cannot change at run time). Other sizes are the compiled
-    object scaled through batchable fields, so one compiled rollout serves all three sizes and
-    a run's numbers do not depend on whether it was batched with other sizes."""
-    return cfg.object.size if cfg.object.shape == "cylinder" else "large"
-
-
-def size_scale(cfg: Config) -> float:
-    """Scale that turns the compiled object into the configured size."""
-    return SIZE_FACTOR[cfg.object.size] / SIZE_FACTOR[compiled_size(cfg)]
-
-
-def palm_start_height(cfg: Config) -> float:
-    """Reference height of the palm's underside (slide at 0), the same for every size of a
-    shape: the gap above the compiled object standing upright. A sample starts the slide at
-    `controller.slide_start`, so the palm is `palm_gap` above the object's top in its pose."""
-    size = compiled_size(cfg)
-    h = object_half_sizes(cfg.object.shape, size)
-    return float(object_top(np, cfg.object.shape, h, np.float64(0.0))) + _gap(cfg, 2 * h[0])
-
 
 @dataclasses.dataclass(frozen=True)
 class SceneIndex:
@@ -151,7 +65,7 @@ class SceneIndex:
     palm_height: float  # m, palm underside with the slide at 0 (same for all sizes)
     gap: float  # m, palm underside above the object top at the start (configured size)
     half_sizes: np.ndarray  # float[3], m, the model's object half extents: scale 1 in a world
-    # means this object (fitness.lowest_point)
+    # means this object (objects.half_sizes)
 
 
 def _prism(sides: int, radius: float, half_height: float) -> np.ndarray:
@@ -168,11 +82,9 @@ def _slot_quat(s: int) -> np.ndarray:
 
 
 def _add_object(spec: mujoco.MjSpec, cfg: Config, size: str) -> mujoco.MjsBody:
-    from .fitness import lowest_point
-
     shape = cfg.object.shape
-    h = object_half_sizes(shape, size)
-    z0 = -float(lowest_point(np, shape, 0.0, np.array([0.0, 0.0, 1.0]), h))
+    h = objects.half_sizes(shape, size)
+    z0 = -float(objects.lowest_point(np, shape, 0.0, np.array([0.0, 0.0, 1.0]), h))
     body = spec.worldbody.add_body(name="object", pos=[PARK_XY[0], PARK_XY[1], z0])
     body.add_freejoint(name="object")
     kw = dict(name="object", mass=cfg.world.object_mass, contype=0, conaffinity=0,
@@ -222,7 +134,7 @@ def build_spec(cfg: Config, hand=None) -> mujoco.MjSpec:
     wb.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[5, 5, 0.05],
                 contype=0, conaffinity=0, rgba=[0.55, 0.6, 0.65, 1])
 
-    palm_h = palm_start_height(cfg)
+    palm_h = objects.palm_start_height(cfg)
     half_t = w.palm_thickness / 2
     top = palm_h + 2 * half_t + 0.3
     wb.add_geom(name="support", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0, 0, top + 0.01],
@@ -328,14 +240,14 @@ def _ode_slip_pairs(spec: mujoco.MjSpec, cfg: Config) -> None:
 def object_size(cfg: Config, hand=None) -> str:
     """Size the object is built at: the compiled size for the superset, the configured size
     for a hand-only model (a standalone hand: what you see is what it grasps)."""
-    return compiled_size(cfg) if hand is None else cfg.object.size
+    return objects.compiled_size(cfg) if hand is None else cfg.object.size
 
 
 @functools.lru_cache(maxsize=16)
 def build_model(cfg: Config) -> tuple[mujoco.MjModel, SceneIndex]:
     """Compiles the superset scene; returns the MjModel and its static indices (cached)."""
     m = build_spec(cfg).compile()
-    return m, _index(m, cfg, compiled_size(cfg))
+    return m, _index(m, cfg, objects.compiled_size(cfg))
 
 
 def build_hand_model(cfg: Config, active, length, height) -> tuple[mujoco.MjModel, SceneIndex]:
@@ -401,7 +313,68 @@ def _index(m: mujoco.MjModel, cfg: Config, size: str) -> SceneIndex:
         pair_object_palm=pairs["object_palm"],
         pair_object_block=np.vectorize(lambda sd: pairs.get(f"object_block_{sd}", -1))(blocks),
         pair_block_ground=np.vectorize(lambda sd: pairs.get(f"block_ground_{sd}", -1))(blocks),
-        palm_height=palm_start_height(cfg),
-        gap=palm_gap(cfg),
-        half_sizes=object_half_sizes(cfg.object.shape, size),
+        palm_height=objects.palm_start_height(cfg),
+        gap=objects.palm_gap(cfg),
+        half_sizes=objects.half_sizes(cfg.object.shape, size),
     )
+
+
+# ------------------------------------------------------------- touch sensors, start pose
+
+
+def add_touch_sensors(spec: mujoco.MjSpec, present) -> None:
+    """One `contact` sensor per present block (object geom vs block geom, 'found' only): how
+    MuJoCo C and MuJoCo Warp see block-object touch (MJX's JAX backend reads its contacts)."""
+    for s in range(N_SLOTS):
+        for d in range(MAX_DEPTH):
+            if not present[s, d]:
+                continue
+            sn = spec.add_sensor(name=f"touch_{s}_{d}", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                                 objtype=mujoco.mjtObj.mjOBJ_GEOM, objname="object",
+                                 reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=f"block_{s}_{d}")
+            sn.intprm[0] = 1  # dataspec: 'found' only
+            sn.intprm[1] = 0  # reduce: none
+            sn.intprm[2] = 1  # one slot
+
+
+def touch_sensors(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """The touch sensors of a model built with `add_touch_sensors`: their sensordata
+    addresses and the flat block index (slot x MAX_DEPTH + depth) each one watches."""
+    adr, block = [], []
+    for i in range(m.nsensor):
+        _, s, d = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SENSOR, i).split("_")
+        adr.append(m.sensor_adr[i])
+        block.append(int(s) * MAX_DEPTH + int(d))
+    return np.asarray(adr, int), np.asarray(block, int)
+
+
+def build_sensor_spec(cfg: Config) -> mujoco.MjSpec:
+    """The superset's spec with one touch sensor per block."""
+    spec = build_spec(cfg)
+    add_touch_sensors(spec, np.ones((N_SLOTS, MAX_DEPTH), bool))
+    return spec
+
+
+@functools.lru_cache(maxsize=16)
+def build_sensor_model(cfg: Config) -> tuple[mujoco.MjModel, SceneIndex]:
+    """The superset MjModel with one touch sensor per block (`build_sensor_spec`)."""
+    _, idx = build_model(cfg)
+    return build_sensor_spec(cfg).compile(), idx
+
+
+def build_hand_sensor_model(cfg: Config, active, length, height
+                            ) -> tuple[mujoco.MjModel, SceneIndex]:
+    """A model of only the hand's active blocks, with touch sensors (the inertness reference)."""
+    spec = build_spec(cfg, (active, length, height))
+    add_touch_sensors(spec, np.asarray(active, bool))
+    m = spec.compile()
+    idx = _index(m, cfg, cfg.object.size)
+    return with_world_damping(m, cfg, idx, active, length, height), idx
+
+
+def initial_qpos(m, cfg: Config, idx: SceneIndex) -> np.ndarray:
+    """Start configuration: palm hinges at their open limit, deeper hinges straight, the slide
+    at 0, the object parked (its compiled position)."""
+    q = np.array(m.qpos0, copy=True)
+    q[idx.block_qpos[:, 0]] = np.deg2rad(cfg.world.palm_joint_range[0])
+    return q

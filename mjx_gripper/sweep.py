@@ -2,7 +2,7 @@
 thesis ch. 4: 4 objects x 3 sizes x 10 seeds = 120 evolved hands).
 
 `run_sweep` evolves one run directory per (object, size, seed), `<out_dir>/<shape>-<size>/
-seed-<k>/` (evolve.run), building one Evaluator per (object, size) and reusing it for all that
+seed-<k>/` (runner.run), building one Evaluator per (object, size) and reusing it for all that
 world's seeds (and for judging), then `aggregate(out_dir)` writes the report (report.py).
 
 Re-running a sweep continues it: a run directory that already holds a finished run with the same
@@ -36,8 +36,10 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from .backends import CPU_ONLY
 from .config import SHAPES, SIZES, Config, load_config
 from .io.run_dir import RunDir, default_run_dir, resume_mismatches
+from .objects import scales_at_run_time
 
 DEFAULT_OBJECTS = ("sphere", "capsule")
 DEFAULT_SIZES = ("medium",)
@@ -115,10 +117,10 @@ def run_status(run_dir: Path, cfg: Config) -> str:
 
 
 def group_key(cfg: Config) -> tuple:
-    """Runs with the same key share a compiled rollout and evolve together (evolve.run_many):
-    one shape; the cylinder also one size (its sizes are separate models)."""
+    """Runs with the same key share a compiled rollout and evolve together (runner.run_many):
+    one shape; a mesh (the cylinder) also one size (its sizes are separate models)."""
     o = cfg.object
-    return (o.shape, o.size if o.shape == "cylinder" else None)
+    return (o.shape, None if scales_at_run_time(o.shape) else o.size)
 
 
 def run_worlds(cfg: Config) -> int:
@@ -184,7 +186,7 @@ def evolve_groups(cfgs: Sequence[Config], evaluators, progress: Callable[[str], 
     """Evolves every unfinished run of `cfgs`, the runs of one group together (one batched
     evaluation per generation: on a GPU this fills the device that a single population
     leaves nearly idle); finished runs are skipped."""
-    from . import evolve
+    from . import runner
 
     done: list[SweepRun] = []
     groups: dict[tuple, list[Config]] = {}
@@ -203,7 +205,7 @@ def evolve_groups(cfgs: Sequence[Config], evaluators, progress: Callable[[str], 
         progress(f"evolving {len(group)} run(s) of {group[0].object.shape} together: "
                  + ", ".join(f"{c.object.size} seed {c.run.seed} ({st})"
                              for c, st in zip(group, statuses, strict=True)))
-        results = evolve.run_many(group, resume=True, progress=progress,
+        results = runner.run_many(group, resume=True, progress=progress,
                                   evaluator=evaluators.get(group[0]))
         for c, st, (state, run_dir) in zip(group, statuses, results, strict=True):
             done.append(SweepRun(c.object.shape, c.object.size, c.run.seed, run_dir,
@@ -283,7 +285,7 @@ def run_workers(cfgs: Sequence[Config], statuses: Sequence[str], overrides: dict
     done = [SweepRun(c.object.shape, c.object.size, c.run.seed, default_run_dir(c), "skipped",
                      None) for c in cfgs if status[id(c)] == "finished"]
     plans = partition(todo, workers) if todo else []
-    gpus = [] if cfgs[0].run.backend == "mujoco" else visible_gpus()
+    gpus = [] if cfgs[0].run.backend in CPU_ONLY else visible_gpus()
     if plans and not gpus:
         progress(f"{len(plans)} workers share this machine's {os.cpu_count()} CPU cores "
                  "(no NVIDIA GPU visible, or backend mujoco)")
@@ -339,7 +341,7 @@ def run_workers(cfgs: Sequence[Config], statuses: Sequence[str], overrides: dict
                          + "\n".join(tails[i]) + "\nthe same command resumes the sweep")
     for c in todo:
         rd = default_run_dir(c)
-        best = json.loads((rd / "best_genome.json").read_text())
+        best = RunDir(rd).read_best_genome()
         done.append(SweepRun(c.object.shape, c.object.size, c.run.seed, rd,
                              "resumed" if status[id(c)] == "partial" else "new",
                              float(best["fitness"])))

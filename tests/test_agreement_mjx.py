@@ -16,6 +16,7 @@ import pytest
 from mjx_gripper.config import Config, ObjectConfig, load_config
 from mjx_gripper.evaluation import Evaluator
 from mjx_gripper.fitness import CLASS_NAMES, classify
+from mjx_gripper.worlds import Worlds
 
 
 def _agreement():
@@ -92,10 +93,10 @@ def test_mjx_agrees_with_c_on_grasps_it_used_to_throw():
     persistent cache (too slow to run always; the hinge test above is the always-on check)."""
     agreement = _agreement()
     full = agreement.agreement_worlds(MEDIUM, 64, 0)
-    worlds = tuple(np.asarray(x)[SMALL_WORLDS] for x in full)
+    worlds = Worlds(*(np.asarray(x)[SMALL_WORLDS] for x in full))
     _, c_out, stable = agreement.c_stability(MEDIUM, worlds)
     assert stable.all()
-    x_out = Evaluator(LARGE, backend="mjx").worlds(*worlds)
+    x_out = Evaluator(LARGE, backend="mjx").simulate(worlds)
     cc, cx = classify(c_out, MEDIUM), classify(x_out, MEDIUM)
     assert (cc == cx).all(), _describe(c_out, x_out, MEDIUM, SMALL_WORLDS)
     # the sphere is not thrown: peak speeds within 0.3 m/s of C's on the worlds C holds
@@ -113,7 +114,7 @@ def test_mjx_class_agreement_with_c_on_64_random_hands():
     worlds = agreement.agreement_worlds(MEDIUM, 64, 0)
     _, c_out, stable = agreement.c_stability(MEDIUM, worlds)
     assert stable.sum() >= 50
-    x_out = Evaluator(MEDIUM, backend="mjx").worlds(*worlds)
+    x_out = Evaluator(MEDIUM, backend="mjx").simulate(worlds)
     cc, cx = classify(c_out, MEDIUM)[stable], classify(x_out, MEDIUM)[stable]
     agree = float((cc == cx).mean())
     idx = np.flatnonzero(stable)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import subprocess
@@ -31,6 +33,17 @@ def cli(*args: str, cwd: Path, probe: bool = False) -> subprocess.CompletedProce
                           capture_output=True, text=True, timeout=300)
 
 
+def cli_here(*args: str) -> subprocess.CompletedProcess:
+    """`mjx-gripper ARGS` in this process (jax is loaded already): the same main() without a
+    new interpreter's start-up."""
+    from mjx_gripper.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(args))
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
+
+
 def without_seconds(rows):
     return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
 
@@ -47,8 +60,8 @@ def cli_run(tmp_path_factory):
     # no other options: the run's own config.toml is the base of a resume
     resumed = cli("evolve", "--generations", "5", "--run-dir", str(run_dir), "--resume",
                   cwd=root)
-    full = cli("evolve", *TINY, "--generations", "5", "--seed", "2", "--out",
-               str(root / "out"), cwd=root)
+    full = cli_here("evolve", *TINY, "--generations", "5", "--seed", "2", "--out",
+                    str(root / "out"))
     return {"root": root, "run_dir": run_dir, "first": first, "snapshot": snapshot,
             "resumed": resumed, "full": full}
 
@@ -120,7 +133,7 @@ def test_fresh_run_into_an_unfinished_run_is_refused(tmp_path):
         {"generation": 4, "num_generations": 250}))
     # read_info trusts only a complete npz; write a minimal one with the generation
     np.savez(run_dir.checkpoint_dir / "state.npz", generation=np.int64(4))
-    result = cli("evolve", *TINY, "--run-dir", str(run_dir.path), cwd=tmp_path)
+    result = cli_here("evolve", *TINY, "--run-dir", str(run_dir.path))
     assert result.returncode == 2
     assert "unfinished run (5 of 250 generations)" in result.stderr
     assert "--resume" in result.stderr
@@ -161,8 +174,3 @@ def test_every_option_has_help_text():
     for name in COMMANDS:
         for action in sub.choices[name]._actions:
             assert action.help, (name, action.option_strings)
-
-
-def test_console_script_is_declared():
-    text = (REPO / "pyproject.toml").read_text()
-    assert 'mjx-gripper = "mjx_gripper.cli:main"' in text

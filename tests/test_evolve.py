@@ -16,9 +16,9 @@ import jax
 import numpy as np
 import pytest
 
-from mjx_gripper import evolve
+from mjx_gripper import evolve, runner
 from mjx_gripper.config import Config, load_config
-from mjx_gripper.evaluation import Evaluator, pad_worlds
+from mjx_gripper.evaluation import Evaluator
 from mjx_gripper.fitness import Outcome
 from mjx_gripper.genome import Genome, index, is_valid, stack
 from mjx_gripper.io import checkpoint
@@ -46,10 +46,10 @@ class CountingEvaluator:
         self.inner, self.cfg, self.backend = inner, inner.cfg, inner.backend
         self.calls, self.hands = 0, 0
 
-    def evaluate(self, genomes, samples, pad_to=None):
+    def evaluate_many(self, populations, cfgs, pad_to=None):
         self.calls += 1
-        self.hands += genomes.active.shape[0]
-        return self.inner.evaluate(genomes, samples, pad_to=pad_to)
+        self.hands += sum(p.active.shape[0] for p in populations)
+        return self.inner.evaluate_many(populations, cfgs, pad_to=pad_to)
 
     def close(self):
         pass
@@ -72,7 +72,7 @@ def quiet(line: str) -> None:
 
 
 def run(cfg, path, evaluator, progress=quiet, **kwargs):
-    state, run_dir = evolve.run(cfg, path, progress=progress, evaluator=evaluator, **kwargs)
+    state, run_dir = runner.run(cfg, path, progress=progress, evaluator=evaluator, **kwargs)
     return state, RunDir(run_dir)
 
 
@@ -102,14 +102,6 @@ def test_different_seed_gives_different_runs(tiny_cfg, tiny_evaluator, tmp_path)
     assert without_seconds(rd_a.read_metrics()) != without_seconds(rd_b.read_metrics())
     assert not np.array_equal(np.asarray(state_a.population.length),
                               np.asarray(state_b.population.length))
-
-
-def test_generation_keys_fold_in_the_generation():
-    root = jax.random.key(3)
-    keys = [jax.random.key_data(evolve.generation_key(root, g)) for g in range(3)]
-    assert not np.array_equal(keys[0], keys[1]) and not np.array_equal(keys[1], keys[2])
-    np.testing.assert_array_equal(
-        keys[2], jax.random.key_data(jax.random.fold_in(jax.random.key(3), 2)))
 
 
 # ------------------------------------------------------- repeated hands (run.reuse_fitness)
@@ -147,15 +139,11 @@ def test_repeated_hands_finds_identical_hands_only(tiny_cfg):
 
 def test_padded_worlds_compiles_at_most_four_sizes():
     for full in (400, 10, 3):
-        padded = [evolve.padded_worlds(n, full) for n in range(1, full + 1)]
+        padded = [runner.padded_worlds(n, full) for n in range(1, full + 1)]
         assert all(n <= m <= full for n, m in zip(range(1, full + 1), padded, strict=True))
         assert len(set(padded)) <= 4 and padded[-1] == full
-    assert sorted({evolve.padded_worlds(n, 400) for n in range(1, 401)}) == [100, 200, 300, 400]
-    assert evolve.padded_worlds(0, 400) == 0
-    a, b = np.arange(6).reshape(3, 2), np.array([True, False, True])
-    pa, pb = pad_worlds([a, b], 5)
-    np.testing.assert_array_equal(pa, [[0, 1], [2, 3], [4, 5], [4, 5], [4, 5]])
-    np.testing.assert_array_equal(pb, [True, False, True, True, True])
+    assert sorted({runner.padded_worlds(n, 400) for n in range(1, 401)}) == [100, 200, 300, 400]
+    assert runner.padded_worlds(0, 400) == 0
 
 
 # ----------------------------------------------------------------------------- resume
@@ -188,17 +176,17 @@ def test_resume_rolls_back_to_the_checkpoint(tiny_cfg, tiny_evaluator, tmp_path)
 
     path = tmp_path / "killed"
     with pytest.raises(KilledError):
-        evolve.run(cfg, path, progress=kill_after(2), evaluator=tiny_evaluator)
+        runner.run(cfg, path, progress=kill_after(2), evaluator=tiny_evaluator)
     rd = RunDir(path)
     assert [r["generation"] for r in rd.read_metrics()] == [0, 1, 2]
     assert rd.best_path(2).exists()
     assert checkpoint.read_info(rd.checkpoint_dir)["generation"] == 1
     with pytest.raises(RunDirError, match="unfinished run"):  # a fresh start would lose it
-        evolve.run(cfg, path, progress=quiet, evaluator=tiny_evaluator)
+        runner.run(cfg, path, progress=quiet, evaluator=tiny_evaluator)
 
     counting = CountingEvaluator(tiny_evaluator)
     lines = []
-    evolve.run(cfg, path, resume=True, progress=lines.append, evaluator=counting)
+    runner.run(cfg, path, resume=True, progress=lines.append, evaluator=counting)
     assert lines[0] == f"resuming {path} after generation 1"
     assert counting.calls == 3
     assert without_seconds(rd.read_metrics()) == without_seconds(full.read_metrics())
@@ -211,12 +199,12 @@ def test_resume_refuses_other_settings(tiny_cfg, tiny_evaluator, tmp_path):
     _, rd = run(tiny_cfg, tmp_path / "r", tiny_evaluator)
     changed = with_ga(tiny_cfg, mutation_rate=0.5)
     with pytest.raises(RunDirError, match=r"ga\.mutation_rate"):
-        evolve.run(changed, rd.path, resume=True, progress=quiet, evaluator=tiny_evaluator)
+        runner.run(changed, rd.path, resume=True, progress=quiet, evaluator=tiny_evaluator)
     with pytest.raises(RunDirError, match="at least"):
-        evolve.run(with_ga(tiny_cfg, num_generations=2), rd.path, resume=True,
+        runner.run(with_ga(tiny_cfg, num_generations=2), rd.path, resume=True,
                    progress=quiet, evaluator=tiny_evaluator)
     with pytest.raises(RunDirError, match="no checkpoint"):
-        evolve.run(tiny_cfg, tmp_path / "empty", resume=True, progress=quiet,
+        runner.run(tiny_cfg, tmp_path / "empty", resume=True, progress=quiet,
                    evaluator=tiny_evaluator)
 
 
@@ -232,12 +220,11 @@ def test_a_finished_run_is_replaced_by_a_fresh_one(tiny_cfg, tiny_evaluator, tmp
 def test_a_crash_while_saving_keeps_the_previous_checkpoint(tiny_cfg, tiny_evaluator, tmp_path,
                                                             monkeypatch):
     samples = training_samples(tiny_cfg)
-    step = evolve.make_step(tiny_cfg, lambda g: tiny_evaluator.evaluate(g, samples))
+    evaluate_fn = lambda g: tiny_evaluator.evaluate(g, samples)  # noqa: E731
     root = jax.random.key(tiny_cfg.run.seed)
-    state0 = evolve.init_state(tiny_cfg, evolve.generation_key(root, 0),
-                               lambda g: tiny_evaluator.evaluate(g, samples))
-    state1, _ = step(state0, evolve.generation_key(root, 1))
-    state2, _ = step(state1, evolve.generation_key(root, 2))
+    state0 = evolve.step(tiny_cfg, root, None, evaluate_fn)
+    state1 = evolve.step(tiny_cfg, root, state0, evaluate_fn)
+    state2 = evolve.step(tiny_cfg, root, state1, evaluate_fn)
     directory = tmp_path / "checkpoint"
     info = {"num_generations": 3, "seed": 0, "backend": "mujoco"}
     checkpoint.save(directory, state1, info)
@@ -284,8 +271,8 @@ def test_a_crash_while_saving_keeps_the_previous_checkpoint(tiny_cfg, tiny_evalu
 
 def test_checkpoint_round_trip_keeps_dtypes(tiny_cfg, tiny_evaluator, tmp_path):
     samples = training_samples(tiny_cfg)
-    state = evolve.init_state(tiny_cfg, jax.random.key(0),
-                              lambda g: tiny_evaluator.evaluate(g, samples))
+    state = evolve.step(tiny_cfg, jax.random.key(0), None,
+                        lambda g: tiny_evaluator.evaluate(g, samples))
     checkpoint.save(tmp_path, state, {})
     loaded, _ = checkpoint.load(tmp_path)
     for a, b in zip(jax.tree.leaves(loaded), jax.tree.leaves(state), strict=True):
@@ -316,13 +303,14 @@ def test_unmutated_elite_clones_keep_their_fitness(tiny_cfg, tiny_evaluator):
     samples = training_samples(tiny_cfg)
     evaluate_fn = lambda g: tiny_evaluator.evaluate(g, samples)  # noqa: E731
     root = jax.random.key(5)
-    state = evolve.init_state(tiny_cfg, evolve.generation_key(root, 0), evaluate_fn)
-    step = evolve.make_step(tiny_cfg, evaluate_fn)
-    ga = tiny_cfg.ga
+    cfg = with_run(tiny_cfg, reuse_fitness=False)  # every clone simulated again
+    state = evolve.step(cfg, root, None, evaluate_fn)
+    ga = cfg.ga
     assert ga.num_elites == 2 and ga.clones_per_elite == 5
     for g in (1, 2):
         elites = np.asarray(select_elites(state.fitness, ga.num_elites))
-        new, metrics = step(state, evolve.generation_key(root, g))
+        new = evolve.step(cfg, root, state, evaluate_fn)
+        metrics = evolve.generation_metrics(new, 0.0)
         for rank, parent in enumerate(elites):
             child = rank * ga.clones_per_elite
             assert_same_genome(index(new.population, child), index(state.population, parent))
@@ -336,19 +324,18 @@ def test_no_recompile_after_the_first_step(tiny_cfg, tiny_evaluator, caplog):
     samples = training_samples(tiny_cfg)
     evaluate_fn = lambda g: tiny_evaluator.evaluate(g, samples)  # noqa: E731
     root = jax.random.key(0)
-    state = evolve.init_state(tiny_cfg, evolve.generation_key(root, 0), evaluate_fn)
-    step = evolve.make_step(tiny_cfg, evaluate_fn)
-    state, _ = step(state, evolve.generation_key(root, 1))
+    state = evolve.step(tiny_cfg, root, None, evaluate_fn)
+    state = evolve.step(tiny_cfg, root, state, evaluate_fn)
     with jax.log_compiles(True), caplog.at_level(logging.WARNING):
         caplog.clear()
-        step(state, evolve.generation_key(root, 2))
+        evolve.step(tiny_cfg, root, state, evaluate_fn)
     assert not [r for r in caplog.records if "next_population" in r.getMessage()]
 
 
 def test_metrics_row(tiny_cfg, tiny_evaluator):
     samples = training_samples(tiny_cfg)
-    state = evolve.init_state(tiny_cfg, jax.random.key(0),
-                              lambda g: tiny_evaluator.evaluate(g, samples))
+    state = evolve.step(tiny_cfg, jax.random.key(0), None,
+                        lambda g: tiny_evaluator.evaluate(g, samples))
     m = evolve.generation_metrics(state, 1.5)
     assert m["generation"] == 0 and m["seconds"] == 1.5
     assert m["best"] == float(np.max(state.fitness)) == m["best_ever"]
@@ -356,7 +343,7 @@ def test_metrics_row(tiny_cfg, tiny_evaluator):
     assert m["median"] == pytest.approx(float(np.median(state.fitness)))
     assert m["mean_blocks"] == tiny_cfg.ga.initial_blocks == m["best_blocks"]
     assert m["num_unstable"] == int(np.sum(state.outcome.unstable))
-    line = evolve.progress_line(m, 250, 420.0)
+    line = runner.progress_line(m, 250, 420.0)
     assert line.startswith("gen   0/250  best ")
     assert "blocks 3.0" in line and "1.5 s/gen" in line and line.endswith("(eta 7m)")
 
@@ -364,7 +351,7 @@ def test_metrics_row(tiny_cfg, tiny_evaluator):
 def test_evaluator_for_another_world_is_refused(tiny_cfg, tiny_evaluator, tmp_path):
     other = tiny_cfg.with_overrides({"world.num_steps": 100})
     with pytest.raises(ValueError, match="another world"):
-        evolve.run(other, tmp_path / "r", progress=quiet, evaluator=tiny_evaluator)
+        runner.run(other, tmp_path / "r", progress=quiet, evaluator=tiny_evaluator)
 
 
 # ------------------------------------------------------------------ a real evolution

@@ -1,9 +1,9 @@
-"""Several runs in one batched evaluation (evolve.run_many) equal each run alone, bit for bit."""
+"""Several runs in one batched evaluation (runner.run_many) equal each run alone, bit for bit."""
 
 import numpy as np
 import pytest
 
-from mjx_gripper import evolve
+from mjx_gripper import runner
 from mjx_gripper.config import load_config
 from mjx_gripper.evaluation import Evaluator
 from mjx_gripper.io.run_dir import RunDir
@@ -26,12 +26,12 @@ def test_run_many_equals_each_run_alone(tmp_path):
             cfg("large", 0, tmp_path / "batch")]
     shared = Evaluator(cfgs[0], backend="mujoco")
     lines = []
-    batch = evolve.run_many(cfgs, progress=lines.append, evaluator=shared)
+    batch = runner.run_many(cfgs, progress=lines.append, evaluator=shared)
     assert any(line.startswith("[large sphere seed 0]") for line in lines)
     for c, (state, path) in zip(cfgs, batch, strict=True):
         alone_cfg = cfg(c.object.size, c.run.seed, tmp_path / "alone")
         ev = Evaluator(alone_cfg, backend="mujoco")
-        state1, path1 = evolve.run(alone_cfg, progress=lambda _: None, evaluator=ev)
+        state1, path1 = runner.run(alone_cfg, progress=lambda _: None, evaluator=ev)
         ev.close()
         assert strip(RunDir(path).read_metrics()) == strip(RunDir(path1).read_metrics())
         np.testing.assert_array_equal(state.fitness, state1.fitness)
@@ -44,11 +44,11 @@ def test_run_many_equals_each_run_alone(tmp_path):
 
 def test_incompatible_runs_are_refused(tmp_path):
     with pytest.raises(ValueError, match="shapes"):
-        evolve.batch_compatible([cfg("medium", 0, tmp_path),
+        runner.batch_compatible([cfg("medium", 0, tmp_path),
                                  cfg("medium", 0, tmp_path, **{"object.shape": "box"})])
     with pytest.raises(ValueError, match="cylinder"):
-        evolve.batch_compatible([cfg("medium", 0, tmp_path, **{"object.shape": "cylinder"}),
+        runner.batch_compatible([cfg("medium", 0, tmp_path, **{"object.shape": "cylinder"}),
                                  cfg("large", 0, tmp_path, **{"object.shape": "cylinder"})])
     with pytest.raises(ValueError, match="world"):
-        evolve.batch_compatible([cfg("medium", 0, tmp_path),
+        runner.batch_compatible([cfg("medium", 0, tmp_path),
                                  cfg("medium", 1, tmp_path, **{"world.num_steps": 400})])

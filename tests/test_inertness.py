@@ -18,12 +18,15 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
+from mjx_gripper.backends.mujoco_c import MujocoC
 from mjx_gripper.bench import bench_hands
 from mjx_gripper.config import Config, ObjectConfig
 from mjx_gripper.fitness import HOLD, classify
-from mjx_gripper.mujoco_c import MujocoRollout, build_hand_model_c
+from mjx_gripper.objects import palm_gap
 from mjx_gripper.reference import load_reference_hands
 from mjx_gripper.samples import make_samples, with_noise
+from mjx_gripper.scene import build_hand_sensor_model
+from mjx_gripper.worlds import as_worlds
 
 TOL_C = 1e-3
 TOL_MJX = 1e-2
@@ -47,11 +50,20 @@ def state_maps(sidx, ridx, active):
         np.array(u_s), np.array(u_r))
 
 
-def grasp_states(roll, hand_model, active, angle, every=10):
-    """(qpos, qvel, ctrl) of the superset sampled every `every` control periods of one grasp."""
+def hand_worlds(cfg, hand, angle, offset, scale):
+    """Worlds of one hand (active, length, height) in the given samples, the config's gap."""
+    n = len(angle)
+    return as_worlds(*(np.stack([x] * n) for x in hand), angle, offset, scale,
+                     np.full(n, palm_gap(cfg)))
+
+
+def grasp_states(roll, hand_model, hand, angle, every=10):
+    """(qpos, qvel, ctrl) of the superset sampled every `every` control periods of one grasp
+    of `hand` (active, length, height), `hand_model` its model."""
     record = []
-    roll.simulate([hand_model], roll.idx, active[None], np.array([angle]), np.zeros((1, 2)),
-                  np.ones(1), record=record)
+    roll.simulate_models([hand_model], roll.idx,
+                         hand_worlds(roll.cfg, hand, np.array([angle]), np.zeros((1, 2)),
+                                     np.ones(1)), record=record)
     m = hand_model
     out = []
     for state, ctrl in record[1::every]:
@@ -73,17 +85,17 @@ def genomes(cfg, n, seed):
 @pytest.mark.parametrize("shape", ["sphere", "box"])
 def test_accelerations_match_reduced_model_mujoco_c(shape):
     cfg = Config(object=ObjectConfig(shape=shape, size="large"))
-    roll = MujocoRollout(cfg)
+    roll = MujocoC(cfg)
     hands = load_reference_hands()
     cases = [(h.active, h.length, h.height) for h in (hands["medium_sphere"], hands["one_block"])]
     cases += list(zip(*genomes(cfg, 4, seed=3), strict=True))
     worst = 0.0
     for active, length, height in cases:
         sup = roll.hand_model(active, length, height, 1.0)
-        red, ridx = build_hand_model_c(cfg, active, length, height)
+        red, ridx = build_hand_sensor_model(cfg, active, length, height)
         (q_s, q_r), (v_s, v_r), (u_s, u_r) = state_maps(roll.idx, ridx, active)
         ds, dr = mujoco.MjData(sup), mujoco.MjData(red)
-        states = grasp_states(roll, sup, active, 0.0)
+        states = grasp_states(roll, sup, (active, length, height), 0.0)
         assert len(states) > 20
         for qpos, qvel, ctrl in states:
             ds.qpos[:], ds.qvel[:], ds.ctrl[:] = qpos, qvel, ctrl
@@ -98,17 +110,17 @@ def test_accelerations_match_reduced_model_mujoco_c(shape):
 def test_stale_derived_fields_would_fail_the_same_check():
     """The check has teeth: without mj_setConst on the hand, accelerations are off."""
     cfg = Config(object=ObjectConfig(shape="sphere", size="large"))
-    roll = MujocoRollout(cfg)
+    roll = MujocoC(cfg)
     h = load_reference_hands()["medium_sphere"]
     sup = roll.hand_model(h.active, h.length, h.height, 1.0)
     stale = mujoco.MjModel.__copy__(sup)
     for f in ("body_invweight0", "dof_invweight0", "body_subtreemass"):
         getattr(stale, f)[...] = getattr(roll.m, f)
-    red, ridx = build_hand_model_c(cfg, h.active, h.length, h.height)
+    red, ridx = build_hand_sensor_model(cfg, h.active, h.length, h.height)
     (q_s, q_r), (v_s, v_r), (u_s, u_r) = state_maps(roll.idx, ridx, h.active)
     ds, dr = mujoco.MjData(stale), mujoco.MjData(red)
     worst = 0.0
-    for qpos, qvel, ctrl in grasp_states(roll, sup, h.active, 0.0):
+    for qpos, qvel, ctrl in grasp_states(roll, sup, (h.active, h.length, h.height), 0.0):
         ds.qpos[:], ds.qvel[:], ds.ctrl[:] = qpos, qvel, ctrl
         dr.qpos[q_r], dr.qvel[v_r], dr.ctrl[u_r] = qpos[q_s], qvel[v_s], ctrl[u_s]
         mujoco.mj_forward(stale, ds)
@@ -117,6 +129,7 @@ def test_stale_derived_fields_would_fail_the_same_check():
     assert worst > 10 * TOL_C, worst
 
 
+@pytest.mark.slow
 def test_accelerations_match_reduced_model_mjx():
     """The same check in MJX (float32): the JAX genome path (apply_genome + set_const) against
     mjx.put_model of the reduced model, at states from a MuJoCo C grasp."""
@@ -127,13 +140,14 @@ def test_accelerations_match_reduced_model_mjx():
     from mjx_gripper.scene import build_model
 
     cfg = Config(object=ObjectConfig(shape="sphere", size="large"))
-    roll = MujocoRollout(cfg)
+    roll = MujocoC(cfg)
     m_sup, idx = build_model(cfg)
     mx = mjx.put_model(m_sup)
     h = load_reference_hands()["medium_sphere"]
     sup_c = roll.hand_model(h.active, h.length, h.height, 1.0)
-    states = grasp_states(roll, sup_c, h.active, 0.0, every=20)
-    red, ridx = build_hand_model_c(cfg, h.active, h.length, h.height)
+    states = grasp_states(roll, sup_c, (h.active, h.length, h.height), 0.0,
+                          every=20)
+    red, ridx = build_hand_sensor_model(cfg, h.active, h.length, h.height)
     (q_s, q_r), (v_s, v_r), (u_s, u_r) = state_maps(idx, ridx, h.active)
     rx = mjx.put_model(red)
 
@@ -168,7 +182,7 @@ def test_outcome_statistics_match_reduced_model():
     """Over noisy trials (the thesis's angle and position noise), the superset and the reduced
     model give the same hold rate and mean final height."""
     cfg = Config(object=ObjectConfig(shape="capsule", size="large"))
-    roll = MujocoRollout(cfg)
+    roll = MujocoC(cfg)
     n = 24
     rng = np.random.default_rng(0)
     base = make_samples(np.deg2rad(np.repeat([0.0, 45.0, 90.0, 135.0], n // 4)))
@@ -176,10 +190,11 @@ def test_outcome_statistics_match_reduced_model():
     hands = load_reference_hands()
     for h in (hands["medium_sphere"], hands["short_fingers"]):
         sup = roll.hand_model(h.active, h.length, h.height, 1.0)
-        red, ridx = build_hand_model_c(cfg, h.active, h.length, h.height)
-        act = np.stack([h.active] * n)
-        o_s = roll.simulate([sup] * n, roll.idx, act, trials.angle, trials.offset, trials.scale)
-        o_r = roll.simulate([red] * n, ridx, act, trials.angle, trials.offset, trials.scale)
+        red, ridx = build_hand_sensor_model(cfg, h.active, h.length, h.height)
+        worlds = hand_worlds(cfg, (h.active, h.length, h.height), trials.angle, trials.offset,
+                             trials.scale)
+        o_s = roll.simulate_models([sup] * n, roll.idx, worlds)
+        o_r = roll.simulate_models([red] * n, ridx, worlds)
         p_s = np.mean(classify(o_s, cfg) == HOLD)
         p_r = np.mean(classify(o_r, cfg) == HOLD)
         # two-proportion tolerance at ~3 sigma for n trials, plus one trial's worth

@@ -6,12 +6,13 @@ The MJX backend gets the same checks on a compiled sphere rollout in test_physic
 import numpy as np
 import pytest
 
+from mjx_gripper.backends.mujoco_c import MujocoC
 from mjx_gripper.bench import bench_worlds
 from mjx_gripper.config import SHAPES, Config, ObjectConfig
 from mjx_gripper.fitness import CLASS_NAMES, classify
-from mjx_gripper.mujoco_c import MujocoRollout
+from mjx_gripper.objects import palm_gap, size_scale
 from mjx_gripper.reference import load_reference_hands
-from mjx_gripper.scene import size_scale
+from mjx_gripper.worlds import as_worlds
 
 HANDS = load_reference_hands()
 
@@ -33,12 +34,11 @@ def expectation_groups():
 def test_reference_hands(shape_size):
     items = expectation_groups()[shape_size]
     cfg = cfg_for(*shape_size)
-    roll = MujocoRollout(cfg)
     n = len(items)
-    out = roll(np.stack([h.active for h, _, _ in items]), np.stack([h.length for h, _, _ in items]),
-               np.stack([h.height for h, _, _ in items]),
-               np.deg2rad([a for _, a, _ in items]), np.zeros((n, 2)),
-               np.full(n, size_scale(cfg)))
+    out = MujocoC(cfg).simulate(as_worlds(
+        np.stack([h.active for h, _, _ in items]), np.stack([h.length for h, _, _ in items]),
+        np.stack([h.height for h, _, _ in items]), np.deg2rad([a for _, a, _ in items]),
+        np.zeros((n, 2)), np.full(n, size_scale(cfg)), np.full(n, palm_gap(cfg))))
     classes = classify(out, cfg)
     got = [CLASS_NAMES[int(c)] for c in classes]
     for (h, a, expect), g, i in zip(items, got, range(n), strict=True):
@@ -54,8 +54,9 @@ def test_reference_hands(shape_size):
 def test_full_hand_lifts_large_sphere_most_of_the_way():
     cfg = cfg_for("sphere", "large")
     h = HANDS["full"]
-    out = MujocoRollout(cfg)(h.active[None], h.length[None], h.height[None], np.zeros(1),
-                             np.zeros((1, 2)), np.ones(1))
+    out = MujocoC(cfg).simulate(as_worlds(h.active[None], h.length[None], h.height[None],
+                                          np.zeros(1), np.zeros((1, 2)), np.ones(1),
+                                          np.full(1, palm_gap(cfg))))
     # the slide lifts 15 cm; a held sphere rides along (gap to it < 2 cm of slip)
     assert out.final_height[0] > cfg.controller.lift_height - 0.02
     assert out.touched[0] and 0 <= out.touch_time[0] < 0.5
@@ -68,14 +69,15 @@ def test_full_hand_lifts_large_sphere_most_of_the_way():
 def test_object_alone_stays_put(shape):
     """An empty hand: the object, resting upright or on its side, does not move."""
     cfg = cfg_for(shape, "medium")
-    roll = MujocoRollout(cfg)
+    roll = MujocoC(cfg)
     h = HANDS["empty"]
     record = []
-    angles = np.deg2rad([0.0, 90.0])
     k = size_scale(cfg)
-    roll.simulate([roll.hand_model(h.active, h.length, h.height, k)] * 2, roll.idx,
-                  np.stack([h.active] * 2), angles, np.zeros((2, 2)), np.full(2, k),
-                  record=record)
+    worlds = as_worlds(np.stack([h.active] * 2), np.stack([h.length] * 2),
+                       np.stack([h.height] * 2), np.deg2rad([0.0, 90.0]), np.zeros((2, 2)),
+                       np.full(2, k), np.full(2, palm_gap(cfg)))
+    roll.simulate_models([roll.hand_model(h.active, h.length, h.height, k)] * 2, roll.idx,
+                         worlds, record=record)
     qadr, oq = 1, roll.idx.object_qpos
     start = record[1][0][:, qadr + oq:qadr + oq + 7]  # just after it appeared
     end = record[-1][0][:, qadr + oq:qadr + oq + 7]
@@ -89,7 +91,7 @@ def test_random_hands_never_blow_up(shape):
     """50 random hands (0-3 blocks per finger) in the training angles: no NaN, no runaway, no
     object thrown (its speed stays below 3 m/s; the slide lifts at 0.05 m/s)."""
     cfg = cfg_for(shape, "medium")
-    out = MujocoRollout(cfg)(*bench_worlds(cfg, 50, seed=7))
+    out = MujocoC(cfg).simulate(bench_worlds(cfg, 50, seed=7))
     assert not out.unstable.any()
     for name in ("fitness", "max_height", "final_height", "final_distance", "max_speed"):
         assert np.isfinite(getattr(out, name)).all(), name
@@ -99,13 +101,14 @@ def test_random_hands_never_blow_up(shape):
 def test_hand_only_model_of_an_empty_hand_runs():
     """A model built with only the active blocks of an empty hand has no touch sensors; the
     script still runs and the object stays on the ground."""
-    from mjx_gripper.mujoco_c import build_hand_model_c
+    from mjx_gripper.scene import build_hand_sensor_model
 
     cfg = cfg_for("sphere", "medium")
     h = HANDS["empty"]
-    model, idx = build_hand_model_c(cfg, h.active, h.length, h.height)
+    model, idx = build_hand_sensor_model(cfg, h.active, h.length, h.height)
     assert model.nsensor == 0
-    out = MujocoRollout(cfg).simulate([model], idx, h.active[None], np.zeros(1),
-                                      np.zeros((1, 2)), np.ones(1))
+    worlds = as_worlds(h.active[None], h.length[None], h.height[None], np.zeros(1),
+                       np.zeros((1, 2)), np.ones(1), np.full(1, palm_gap(cfg)))
+    out = MujocoC(cfg).simulate_models([model], idx, worlds)
     assert classify(out, cfg)[0] == 0 and not out.touched[0]
     assert abs(out.final_height[0]) < 1e-3

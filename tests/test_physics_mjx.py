@@ -6,10 +6,10 @@ test in this module.
 import numpy as np
 import pytest
 
+from mjx_gripper.backends.mujoco_c import MujocoC
 from mjx_gripper.config import Config, ObjectConfig
 from mjx_gripper.evaluation import Evaluator
 from mjx_gripper.fitness import CLASS_NAMES, FAIL, HOLD, classify
-from mjx_gripper.mujoco_c import MujocoRollout
 from mjx_gripper.reference import reference_worlds
 
 CFG = Config(object=ObjectConfig(shape="sphere", size="large"))
@@ -23,8 +23,9 @@ def worlds():
 
 
 @pytest.fixture(scope="module")
-def mjx_out(worlds):
-    return Evaluator(CFG, backend="mjx").worlds(*worlds)
+def mjx_out(worlds, mjx_large_sphere):
+    assert mjx_large_sphere.cfg == CFG and worlds.num_worlds == 8  # the shared compile
+    return mjx_large_sphere.simulate(worlds)
 
 
 def test_reference_hands_mjx(mjx_out):
@@ -49,7 +50,7 @@ def test_object_alone_stays_put_mjx(mjx_out):
 
 
 def test_mjx_and_mujoco_c_agree_on_reference_outcomes(worlds, mjx_out):
-    c_out = MujocoRollout(CFG)(*worlds)
+    c_out = MujocoC(CFG).simulate(worlds)
     np.testing.assert_array_equal(classify(mjx_out, CFG)[:4], classify(c_out, CFG)[:4])
     # touch and lift happen within a few control periods of each other
     for i in range(4):
@@ -67,15 +68,15 @@ def test_medium_sphere_holds_the_tilted_large_capsule_mjx():
     deg; with the servo correction only, at 135; benchmarks/NOTES.md 13, 15, 20, 21). ~3 min
     with compile on the shared 2-core CPU."""
     from mjx_gripper.config import load_config
+    from mjx_gripper.objects import palm_gap, size_scale
     from mjx_gripper.reference import load_reference_hands
-    from mjx_gripper.scene import palm_gap, size_scale
+    from mjx_gripper.worlds import as_worlds
 
     cfg = load_config(overrides={"object.shape": "capsule", "object.size": "large"})
     h = load_reference_hands()["medium_sphere"]
     angles = np.deg2rad(np.array([0, 45, 90, 135], np.float32))
     k = len(angles)
-    out = Evaluator(cfg, backend="mjx").worlds(
+    out = Evaluator(cfg, backend="mjx").simulate(as_worlds(
         np.stack([h.active] * k), np.stack([h.length] * k), np.stack([h.height] * k), angles,
-        np.zeros((k, 2), np.float32), np.full(k, size_scale(cfg), np.float32),
-        gap=np.full(k, palm_gap(cfg), np.float32))
+        np.zeros((k, 2)), np.full(k, size_scale(cfg)), np.full(k, palm_gap(cfg))))
     assert [CLASS_NAMES[int(c)] for c in classify(out, cfg)] == ["hold"] * 4

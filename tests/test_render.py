@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from mjx_gripper import evolve
+from mjx_gripper import runner
 from mjx_gripper.config import load_config
 from mjx_gripper.genome import Genome
 from mjx_gripper.reference import load_reference_hands
@@ -19,7 +19,7 @@ TINY = {"object.shape": "sphere", "object.size": "medium", "world.num_steps": 12
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     cfg = load_config(overrides={**TINY, "run.out_dir": str(tmp_path_factory.mktemp("runs"))})
-    return evolve.run(cfg, progress=lambda _line: None)[1]
+    return runner.run(cfg, progress=lambda _line: None)[1]
 
 
 def colour_shares(img: np.ndarray) -> tuple[float, float]:
@@ -45,6 +45,7 @@ def test_render_run_writes_nontrivial_pngs(run_dir):
     assert strip.shape[1] > 3 * strip.shape[0]  # four panels side by side
 
 
+@pytest.mark.slow  # a second GL process: the slower tier
 def test_render_run_to_a_given_path_without_filmstrip(run_dir, tmp_path):
     out = tmp_path / "pics" / "best.png"
     assert render_run(run_dir, out, filmstrip=False, angle_deg=0.0) == [out]
@@ -67,6 +68,7 @@ def test_key_frames_follow_the_script():
     assert z[f["mid_lift"]] > z[f["contact"]] + 0.01  # the sphere is up by more than 1 cm
 
 
+@pytest.mark.slow  # a second GL process: the slower tier
 def test_cli_render(run_dir, tmp_path, capsys):
     from mjx_gripper.cli import main
 

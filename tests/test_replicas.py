@@ -13,7 +13,7 @@ import jax
 import numpy as np
 import pytest
 
-from mjx_gripper import evolve
+from mjx_gripper import runner
 from mjx_gripper.config import ConfigError, load_config
 from mjx_gripper.evaluation import Evaluator
 from mjx_gripper.genome import index, random_population
@@ -52,19 +52,16 @@ def strip(rows):
     return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
 
 
-class CountingRollout:
-    """Stands in for an Evaluator's MuJoCo C rollout: counts the worlds really simulated."""
+class CountingSimulate:
+    """Stands in for an Evaluator's backend's simulate: counts the worlds really simulated."""
 
     def __init__(self, inner):
         self.inner, self.worlds, self.angles = inner, [], []
 
-    def __call__(self, active, length, height, angle, offset, scale, gap):
-        self.worlds.append(int(np.shape(active)[0]))
-        self.angles.append(np.array(angle))
-        return self.inner(active, length, height, angle, offset, scale, gap)
-
-    def close(self):
-        self.inner.close()
+    def __call__(self, worlds):
+        self.worlds.append(worlds.num_worlds)
+        self.angles.append(np.array(worlds.angle))
+        return self.inner(worlds)
 
 
 @pytest.fixture(scope="module")
@@ -147,12 +144,12 @@ def test_a_run_simulates_k_replicas_per_sample_and_its_fitness_is_their_mean(
     cfg = config(tmp_path, **{"fitness.replicas": K})
     p, s = cfg.ga.population_size, 2
     samples = fitness_samples(cfg)
-    counting = CountingRollout(evaluator._c)
-    evaluator._c = counting
+    counting = CountingSimulate(evaluator.backend.simulate)
+    evaluator.backend.simulate = counting
     try:
-        state, path = evolve.run(cfg, progress=quiet, evaluator=evaluator)
+        state, path = runner.run(cfg, progress=quiet, evaluator=evaluator)
     finally:
-        evaluator._c = counting.inner
+        del evaluator.backend.simulate  # the class's method again
     # generation 0: every hand in all S x K worlds, in one call, the replicas sample-major
     assert counting.worlds[0] == p * s * K
     np.testing.assert_array_equal(counting.angles[0], np.tile(samples.angle, p))
@@ -186,10 +183,10 @@ def test_replicas_change_the_fitness_of_the_same_hands(evaluator):
 def test_one_replica_run_is_the_noise_free_run_bit_for_bit(evaluator, tmp_path):
     """K = 1 never draws noise: other noise bounds change nothing, and the final population's
     outcomes are its noise-free evaluation on the training samples."""
-    a, path_a = evolve.run(config(tmp_path / "a"), progress=quiet, evaluator=evaluator)
+    a, path_a = runner.run(config(tmp_path / "a"), progress=quiet, evaluator=evaluator)
     cfg_b = config(tmp_path / "b", **{"fitness.replica_angle_noise": 5.0,
                                       "fitness.replica_offset_noise": 0.01})
-    b, path_b = evolve.run(cfg_b, progress=quiet, evaluator=evaluator)
+    b, path_b = runner.run(cfg_b, progress=quiet, evaluator=evaluator)
     assert strip(RunDir(path_a).read_metrics()) == strip(RunDir(path_b).read_metrics())
     np.testing.assert_array_equal(a.fitness, b.fitness)
     noise_free = evaluator.evaluate(a.population, training_samples(config()))
@@ -202,11 +199,11 @@ def test_one_replica_run_is_the_noise_free_run_bit_for_bit(evaluator, tmp_path):
 def test_resume_with_replicas_equals_uninterrupted(one_angle_evaluator, tmp_path):
     evaluator = one_angle_evaluator
     cfg = config(tmp_path, **ONE_ANGLE, **{"fitness.replicas": K})
-    full, full_path = evolve.run(cfg, tmp_path / "full", progress=quiet, evaluator=evaluator)
+    full, full_path = runner.run(cfg, tmp_path / "full", progress=quiet, evaluator=evaluator)
     short = dataclasses.replace(cfg, ga=dataclasses.replace(cfg.ga, num_generations=1))
-    evolve.run(short, tmp_path / "resumed", progress=quiet, evaluator=evaluator)
+    runner.run(short, tmp_path / "resumed", progress=quiet, evaluator=evaluator)
     lines = []
-    state, path = evolve.run(cfg, tmp_path / "resumed", resume=True, progress=lines.append,
+    state, path = runner.run(cfg, tmp_path / "resumed", resume=True, progress=lines.append,
                              evaluator=evaluator)
     assert lines[0].startswith("resuming") and len(lines) == 3  # generations 1 and 2 only
     assert strip(RunDir(path).read_metrics()) == strip(RunDir(full_path).read_metrics())
@@ -222,9 +219,9 @@ def test_reused_outcomes_with_replicas_are_what_simulating_again_gives(one_angle
     evaluator = one_angle_evaluator
     cfg = config(tmp_path, **ONE_ANGLE, **{"fitness.replicas": K, "ga.num_generations": 2})
     lines = []
-    on, path_on = evolve.run(cfg, tmp_path / "on", progress=lines.append, evaluator=evaluator)
+    on, path_on = runner.run(cfg, tmp_path / "on", progress=lines.append, evaluator=evaluator)
     off_cfg = cfg.with_overrides({"run.reuse_fitness": False})
-    off, path_off = evolve.run(off_cfg, tmp_path / "off", progress=quiet, evaluator=evaluator)
+    off, path_off = runner.run(off_cfg, tmp_path / "off", progress=quiet, evaluator=evaluator)
     assert any("simulated]" in line for line in lines)  # some hands really were reused
     assert strip(RunDir(path_on).read_metrics()) == strip(RunDir(path_off).read_metrics())
     np.testing.assert_array_equal(on.fitness, off.fitness)
@@ -235,14 +232,14 @@ def test_run_many_with_replicas_equals_each_run_alone(one_angle_evaluator, tmp_p
     cfgs = [config(tmp_path / "batch", **ONE_ANGLE, **{"fitness.replicas": K, "run.seed": seed,
                                           "ga.num_generations": 2})
             for seed in (0, 1)]
-    batch = evolve.run_many(cfgs, progress=quiet, evaluator=evaluator)
+    batch = runner.run_many(cfgs, progress=quiet, evaluator=evaluator)
     for c, (state, path) in zip(cfgs, batch, strict=True):
         alone = c.with_overrides({"run.out_dir": str(tmp_path / "alone")})
-        state1, path1 = evolve.run(alone, progress=quiet, evaluator=evaluator)
+        state1, path1 = runner.run(alone, progress=quiet, evaluator=evaluator)
         assert strip(RunDir(path).read_metrics()) == strip(RunDir(path1).read_metrics())
         np.testing.assert_array_equal(state.fitness, state1.fitness)
     with pytest.raises(ValueError, match=r"\[fitness\]"):  # K differs: S x K differs
-        evolve.batch_compatible([cfgs[0], cfgs[0].with_overrides({"fitness.replicas": 2})])
+        runner.batch_compatible([cfgs[0], cfgs[0].with_overrides({"fitness.replicas": 2})])
 
 
 def test_the_report_judges_the_noise_free_training_samples(tmp_path):

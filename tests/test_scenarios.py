@@ -1,30 +1,27 @@
-"""The five robustness scenarios (scenarios.py): tables, figures, noise, seeds, the cylinder's
-per-size models. Run directories come from the real evolve.run on a seconds-long budget."""
+"""The five robustness scenarios (trials.py, tables.py, scenario_plots.py, scenarios.py):
+tables, figures, noise, seeds, the cylinder's per-size models. Run directories come from the
+real runner.run on a seconds-long budget."""
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
-from mjx_gripper import evolve
+from mjx_gripper import runner
+from mjx_gripper.backends.mujoco_c import MujocoC
 from mjx_gripper.config import SHAPES, load_config
 from mjx_gripper.fitness import classify
 from mjx_gripper.genome import Genome
-from mjx_gripper.mujoco_c import MujocoRollout, build_model_c
+from mjx_gripper.objects import palm_gap
 from mjx_gripper.reference import load_reference_hands
 from mjx_gripper.samples import make_samples
-from mjx_gripper.scenarios import (
-    GROUP_FIELDS,
-    SCENARIOS,
-    Evaluators,
-    ScaledMeshRollout,
-    TrialSet,
-    build_trials,
-    read_csv,
-    run_robustness,
-    run_scenario,
-    size_factors,
-)
+from mjx_gripper.scenarios import Evaluators, run_robustness, run_scenario
+from mjx_gripper.scene import build_sensor_model
+from mjx_gripper.tables import GROUP_FIELDS, read_csv
+from mjx_gripper.trials import SCENARIOS, TrialSet, build_trials, size_factors
+from mjx_gripper.worlds import as_worlds
 
 TINY = {"world.num_steps": 400, "ga.population_size": 10, "ga.elite_fraction": 0.2,
         "ga.num_generations": 2, "run.backend": "mujoco"}
@@ -35,7 +32,7 @@ def evolved_run(tmp_path_factory, shape, size="medium"):
     out = tmp_path_factory.mktemp(f"runs-{shape}")
     cfg = load_config(overrides={**TINY, "object.shape": shape, "object.size": size,
                                  "run.out_dir": str(out)})
-    _, run_dir = evolve.run(cfg, progress=lambda _line: None)
+    _, run_dir = runner.run(cfg, progress=lambda _line: None)
     return run_dir
 
 
@@ -120,10 +117,12 @@ def test_noise_is_within_thesis_bounds(shape):
                 assert d.min() >= -1e-4 and d.max() <= 1.0 + 1e-4 and d.max() > 0.5, name
 
 
-def test_size_factors_match_the_scene():
-    from mjx_gripper import scenarios, scene
-
-    assert scenarios.SIZE_FACTOR == scene.SIZE_FACTOR
+def test_scenario_modules_import_neither_jax_nor_mujoco():
+    code = ("import sys, mjx_gripper.trials, mjx_gripper.tables, mjx_gripper.scenarios; "
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'jax', 'mujoco'}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "[]"
 
 
 def test_size_increments_scale_relative_to_configured_size():
@@ -159,11 +158,12 @@ def test_cylinder_sizes_get_their_own_mesh():
     """Scale 1 is the configured model exactly; scale k builds the mesh of a k x cylinder
     (here: the small cylinder's mesh from the medium one)."""
     medium, small = cfg_for("cylinder", "medium"), cfg_for("cylinder", "small")
-    roll = ScaledMeshRollout(medium)
-    ref = MujocoRollout(medium)
+    roll = MujocoC(medium)
+    ref = MujocoC(medium)
     try:
         k = 0.5 / 0.75
-        m_small, idx = build_model_c(small)
+        assert roll.superset(1.0) is roll.m
+        m_small, idx = build_sensor_model(small)
         got = roll.superset(k)
         g = idx.object_geom
         np.testing.assert_allclose(got.geom_rbound[g], m_small.geom_rbound[g], rtol=1e-5)
@@ -175,8 +175,11 @@ def test_cylinder_sizes_get_their_own_mesh():
         n = 2
         rep = lambda x: np.repeat(np.asarray(x)[None], n, 0)  # noqa: E731
         s = make_samples(np.deg2rad([0.0, 90.0]))
-        a = roll(rep(h.active), rep(h.length), rep(h.height), s.angle, s.offset, s.scale)
-        b = ref(rep(h.active), rep(h.length), rep(h.height), s.angle, s.offset, s.scale)
+        gap = np.full(n, palm_gap(medium))
+        a = roll.simulate(as_worlds(rep(h.active), rep(h.length), rep(h.height), s.angle,
+                                    s.offset, s.scale, gap))
+        b = ref.simulate(as_worlds(rep(h.active), rep(h.length), rep(h.height), s.angle,
+                                   s.offset, s.scale, gap))
         for x, y in zip(a, b, strict=True):
             np.testing.assert_array_equal(x, y)
     finally:
@@ -201,8 +204,8 @@ def test_trialset_evaluation_is_one_batch_per_world():
     calls = []
     with Evaluators() as ev:
         real = ev.get(cfg)
-        orig = real.worlds
-        real.worlds = lambda *a, **kw: calls.append(len(a[0])) or orig(*a, **kw)
+        orig = real.simulate
+        real.simulate = lambda w, *a, **kw: calls.append(w.num_worlds) or orig(w, *a, **kw)
         for ts in build_trials("angles", cfg, trials=5):
             out, backend = ev.evaluate(genome_of("one_block"), ts)
             assert isinstance(ts, TrialSet) and backend == "mujoco"

@@ -8,6 +8,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 SCRIPT = r"""
 import json, sys
 import numpy as np
@@ -17,7 +19,7 @@ from mjx_gripper.config import load_config
 from mjx_gripper.evaluation import Evaluator
 cfg = load_config(overrides={"object.size": "large", "world.num_steps": 60})
 ev = Evaluator(cfg, backend="mjx")
-out = ev.worlds(*bench_worlds(cfg, 5, seed=2))  # 5 worlds: padded to 6 on 2 devices
+out = ev.simulate(bench_worlds(cfg, 5, seed=2))  # 5 worlds: padded to 6 on 2 devices
 print(json.dumps({"devices": jax.device_count(),
                   "fitness": np.asarray(out.fitness).tolist(),
                   "touch_time": np.asarray(out.touch_time).tolist(),
@@ -34,6 +36,7 @@ def run(devices: int) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_two_devices_match_one():
     one, two = run(1), run(2)
     assert one["devices"] == 1 and two["devices"] == 2

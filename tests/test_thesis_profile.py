@@ -13,8 +13,8 @@ import pytest
 
 from mjx_gripper.config import CONFIG_DIR, load_config
 from mjx_gripper.model import apply_genome_c
-from mjx_gripper.mujoco_c import build_model_c
 from mjx_gripper.ode import damping_rate, per_step_scale
+from mjx_gripper.scene import build_sensor_model
 
 THESIS = CONFIG_DIR / "thesis.toml"
 ODE_STEP = 0.0009  # s, the thesis's world step (Table 3.3)
@@ -27,7 +27,7 @@ def thesis_cfg(**overrides):
 
 def empty_hand_model(cfg):
     """The superset with no blocks (the object is parked on the ground at scene.PARK_XY)."""
-    m, idx = build_model_c(cfg)
+    m, idx = build_sensor_model(cfg)
     z = np.zeros((5, 3))
     return apply_genome_c(m, np.zeros((5, 3), bool), z, z, 1.0, cfg, idx), idx
 
@@ -129,7 +129,7 @@ def test_hand_damping_is_the_blocks_share():
     """Each active hinge gets its block's own world damping about the hinge, the slide the
     damping of the palm and the active blocks; parked blocks keep the configured damping."""
     cfg = thesis_cfg()
-    m, idx = build_model_c(cfg)
+    m, idx = build_sensor_model(cfg)
     active = np.zeros((5, 3), bool)
     active[0, :2] = active[3, 0] = True
     length = np.full((5, 3), 0.08)
@@ -145,7 +145,7 @@ def test_hand_damping_is_the_blocks_share():
 
 def test_default_profile_has_no_world_damping():
     cfg = load_config(overrides={"object.shape": "box"})
-    m, idx = build_model_c(cfg)
+    m, idx = build_sensor_model(cfg)
     z = np.zeros((5, 3))
     hm = apply_genome_c(m, np.zeros((5, 3), bool), z, z, 1.0, cfg, idx)
     np.testing.assert_array_equal(hm.dof_damping, m.dof_damping)

@@ -9,16 +9,18 @@ pytest.importorskip("warp", reason="warp-lang is part of the dev extras")
 
 from test_physics_mjx import CFG, EXPECT, NAMES  # noqa: E402
 
+from mjx_gripper.backends.mujoco_c import MujocoC  # noqa: E402
 from mjx_gripper.evaluation import Evaluator  # noqa: E402
 from mjx_gripper.fitness import CLASS_NAMES, classify  # noqa: E402
-from mjx_gripper.mujoco_c import MujocoRollout  # noqa: E402
 from mjx_gripper.reference import reference_worlds  # noqa: E402
+
+pytestmark = pytest.mark.slow  # the slower tier (pytest --all): Warp on its CPU device
 
 
 @pytest.fixture(scope="module")
 def outs():
     worlds = reference_worlds(CFG, NAMES, n_random=4, seed=11)
-    return Evaluator(CFG, backend="warp").worlds(*worlds), MujocoRollout(CFG)(*worlds)
+    return Evaluator(CFG, backend="warp").simulate(worlds), MujocoC(CFG).simulate(worlds)
 
 
 def test_reference_hands_warp(outs):
@@ -37,16 +39,3 @@ def test_warp_and_mujoco_c_agree(outs):
     touched = c.touched
     assert np.abs(warp.touch_time[touched] - c.touch_time[touched]).max() < 0.05
     np.testing.assert_allclose(warp.final_height, c.final_height, atol=0.02)
-
-
-def test_fused_period_is_the_per_step_path(outs):
-    """run.warp_fused (a control period's steps in one custom call, the fitness summed by a
-    Warp kernel in the scratch activations) gives bit for bit what one call per step gives."""
-    per_step, _ = outs
-    assert not CFG.run.warp_fused
-    cfg = CFG.with_overrides({"run.warp_fused": True})
-    worlds = reference_worlds(cfg, NAMES, n_random=4, seed=11)
-    fused = Evaluator(cfg, backend="warp").worlds(*worlds)
-    for field in fused._fields:
-        np.testing.assert_array_equal(getattr(fused, field), getattr(per_step, field),
-                                      err_msg=field)

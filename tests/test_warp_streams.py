@@ -1,10 +1,11 @@
-"""The Warp external-stream workaround (`rollout._refcount_external_streams`): a CUDA stream that
-XLA hands to Warp stays registered while any wrapper of it is alive. Checked against a stand-in for
-`warp.Stream` that records native register/unregister calls, so it runs without a GPU."""
+"""The Warp external-stream workaround (`backends.warp._refcount_external_streams`): a CUDA
+stream that XLA hands to Warp stays registered while any wrapper of it is alive. Checked against
+a stand-in for `warp.Stream` that records native register/unregister calls, so it runs without a
+GPU."""
 import gc
 from types import SimpleNamespace
 
-from mjx_gripper.rollout import _refcount_external_streams
+from mjx_gripper.backends.warp import _refcount_external_streams
 
 
 def _fake_warp(calls):

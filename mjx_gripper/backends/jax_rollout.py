@@ -1,0 +1,172 @@
+"""The JAX rollout shared by the `mjx` and `warp` backends: one jit/vmap call simulates every
+world (SPEC 'time').
+
+`make_rollout` returns a pure function of a `Worlds` batch. Each world gets its own model (the
+superset with its genome and object scale applied, `model.py`) through vmap over batched model
+fields, so the whole population compiles once per world count W, never per genome.
+
+Inside a world: an outer `lax.scan` over control periods takes the script's decision, an inner
+`lax.scan` runs `control_substeps` physics steps and scores the thesis fitness after each
+(`episode.py`, the same code the MuJoCo C backend runs on numpy). No Python control flow depends
+on traced values. A world whose state goes non-finite or runs away is flagged `unstable`, reset
+to its start so the solver stays cheap, and scored `fitness.unstable_fitness`.
+
+Block-object touch comes from the JAX backend's contact array, or from per-block contact sensors
+under Warp (`scene.add_touch_sensors`, as MuJoCo C).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from mujoco import mjx
+
+from .. import episode
+from ..config import Config
+from ..fitness import Outcome
+from ..model import apply_genome, batch_in_axes
+from ..scene import SceneIndex
+from ..types import MAX_DEPTH, N_SLOTS
+from ..worlds import Worlds
+from .base import Backend
+
+# touching(model_data) -> bool: an active block touches the object (flat_active: bool[15])
+TouchFn = Callable[[mjx.Data, jax.Array], jax.Array]
+
+
+def contact_touch(m: mjx.Model, idx: SceneIndex) -> TouchFn:
+    """Block-object touch from MJX's JAX-backend contact array (one slot per pair)."""
+    geom_block = np.full(m.ngeom, -1, np.int32)
+    geom_block[idx.block_geom.reshape(-1)] = np.arange(N_SLOTS * MAX_DEPTH)
+    geom_block = jnp.asarray(geom_block)
+
+    def touching(d, flat_active):
+        con = d._impl.contact
+        g1, g2 = con.geom[:, 0], con.geom[:, 1]
+        blk = jnp.where(g1 == idx.object_geom, geom_block[g2],
+                        jnp.where(g2 == idx.object_geom, geom_block[g1], -1))
+        return jnp.any((blk >= 0) & (con.dist < 0) & flat_active[jnp.maximum(blk, 0)])
+
+    return touching
+
+
+def sensor_touch(sensor_adr: np.ndarray, sensor_block: np.ndarray) -> TouchFn:
+    """Block-object touch from per-block contact sensors (`scene.touch_sensors`)."""
+    def touching(d, flat_active):
+        return jnp.any((d.sensordata[sensor_adr] > 0) & flat_active[sensor_block])
+
+    return touching
+
+
+def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarray,
+                 touching: TouchFn, models_of: Callable | None = None,
+                 reset_fields: tuple[str, ...] | None = None, unroll: int = 1):
+    """Returns rollout(worlds, d_init=None) -> Outcome (jax arrays [W]).
+
+    Args:
+      m: the JAX-backend superset; genomes are applied to it (`model.apply_genome`).
+      touching: how a world sees block-object touch.
+      models_of: turns the vmapped JAX-backend models ([W] batched fields) into the models the
+        physics steps on, with their vmap axes (the Warp backend copies the fields into its
+        model); None: step the JAX-backend models.
+      reset_fields: the Data fields an unstable world's reset restores (None: all of them;
+        Warp's contact and constraint buffers are shared by all worlds, so only the state).
+      unroll: physics steps per iteration of the inner loop over a control period's steps
+        (`lax.scan`'s unroll; benchmarks/NOTES.md section 14).
+    The returned function's `d_init` is the Data template each world starts from (None:
+    `mjx.make_data` of its model).
+    """
+    c, w = cfg.controller, cfg.world
+    n_sub = c.control_substeps
+    n_ctrl = w.num_steps // n_sub
+    dt_ctrl = n_sub * w.timestep
+    block_act = np.asarray(idx.block_actuator.reshape(-1))
+
+    def reset_where(unstable, d0, d):
+        if reset_fields is None:
+            return jax.tree_util.tree_map(lambda a, b: jnp.where(unstable, a, b), d0, d)
+        return d.replace(**{k: jnp.where(unstable, getattr(d0, k), getattr(d, k))
+                            for k in reset_fields})
+
+    def one_world(model, d_init, world: Worlds) -> Outcome:
+        sv = episode.start_values(jnp, world.angle, world.offset, world.scale, world.gap, idx)
+        q0 = jnp.asarray(qpos_init, jnp.float32).at[idx.slide_qpos].set(sv.slide0)
+        d0 = (mjx.make_data(model) if d_init is None else d_init).replace(qpos=q0)
+        d0 = mjx.forward(model, d0)
+        flat_active = world.active.reshape(-1)
+
+        def substep(carry, _):
+            d, ep = carry
+            d = mjx.step(model, d)
+            ep = episode.score_step(jnp, ep, *episode.measure(jnp, d.qpos, sv.half, cfg, idx),
+                                    cfg)
+            return (d, ep), None
+
+        def period(carry, k):
+            d, ep = carry
+            ep = episode.check(jnp, ep, d.qpos, d.qvel)
+            d = reset_where(ep.unstable, d0, d)
+            ep, act = episode.control(jnp, ep, k * dt_ctrl, d.qpos, d.qvel, world.active[:, 0],
+                                      touching(d, flat_active), sv, cfg, idx)
+            qpos, qvel = episode.place_object(jnp, d.qpos, d.qvel, act.appear, sv.pose, idx)
+            ctrl = d.ctrl.at[block_act].set(act.joint_target).at[idx.slide_actuator].set(
+                act.slide_target)
+            d = d.replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
+            return jax.lax.scan(substep, (d, ep), None, length=n_sub, unroll=unroll)[0], None
+
+        (d, ep), _ = jax.lax.scan(period, (d0, episode.start(jnp)), jnp.arange(n_ctrl))
+        return episode.outcome(jnp, ep, d.qpos, d.qvel, sv.half, cfg, idx)
+
+    def rollout(worlds: Worlds, d_init=None) -> Outcome:
+        axes = batch_in_axes(m)
+        models = jax.vmap(lambda a, ln, h, s: apply_genome(m, a, ln, h, s, cfg, idx),
+                          out_axes=axes)(worlds.active, worlds.length, worlds.height,
+                                         worlds.scale)
+        if models_of is not None:
+            models, axes = models_of(models, worlds.num_worlds)
+        return jax.vmap(one_world, in_axes=(axes, None, 0))(models, d_init, worlds)
+
+    return rollout
+
+
+class JaxBackend(Backend):
+    """A backend whose worlds run in one jitted JAX rollout (`mjx`, `warp`).
+
+    `rollout` is the jitted function, `device_args(worlds)` its arguments on the device(s);
+    `num_traces` counts how often the rollout was traced in this process: once per world count
+    (a later call of a size seen before reuses the compiled program)."""
+
+    compiles_per_size = True
+
+    def __init__(self, cfg: Config, rollout):
+        super().__init__(cfg)
+        from ..jax_setup import enable_compilation_cache
+
+        enable_compilation_cache()
+        self.num_traces = 0
+
+        def traced(*args):
+            self.num_traces += 1  # runs when jit traces, not when the compiled program runs
+            return rollout(*args)
+
+        self.rollout = jax.jit(traced)
+
+    def device_args(self, worlds: Worlds) -> tuple:
+        """The rollout's arguments for these worlds, on the device(s)."""
+        return (jax.tree_util.tree_map(jnp.asarray, worlds),)
+
+    def _simulate(self, worlds: Worlds) -> Outcome:
+        n = worlds.num_worlds
+        out = jax.device_get(self.rollout(*self.device_args(worlds)))
+        return Outcome(*(np.asarray(x)[:n] for x in out))
+
+    def _jax_device(self):
+        return jax.devices()[0]
+
+    @property
+    def device(self) -> str:
+        d = self._jax_device()
+        return f"{d.platform}:{d.id} ({d.device_kind})"

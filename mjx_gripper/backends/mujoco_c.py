@@ -1,0 +1,178 @@
+"""The `mujoco` backend: classic MuJoCo C through `mujoco.rollout` on all CPU cores.
+
+Same scene (`scene.py`), genome fields (`model.hand_fields`, then `mj_setConst`) and episode
+(`episode.py`: script, fitness, outcome) as the JAX rollout. The script decides once per control
+period, so the closed loop is exact here: each `mujoco.rollout` call advances every world by one
+control period with constant controls; between calls numpy runs the episode's decision on the
+returned states. Block-object contact is read from per-block `contact` sensors
+(`scene.add_touch_sensors`), which `mujoco.rollout` records per step.
+
+Mesh objects (the cylinder, `objects.MESH_SHAPES`) may come at any size in one batch: each
+distinct size gets its own compiled superset with the mesh's vertices scaled (milliseconds
+here), so the robustness scenarios' size increments run on this backend.
+
+MuJoCo C runs in float64, MJX in float32: trajectories of this chaotic task differ between the
+two; outcomes over many worlds agree (tests/test_physics_mjx.py, benchmarks/agreement.py).
+"""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+from .. import episode, objects
+from ..config import Config
+from ..fitness import Outcome
+from ..model import apply_genome_c
+from ..scene import SceneIndex, build_sensor_model, build_sensor_spec, initial_qpos, touch_sensors
+from ..worlds import Worlds
+from .base import Backend
+
+MAX_HAND_MODELS = 4096  # hand models kept (a run's repeated hands reuse theirs)
+STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS  # layout: time, qpos, qvel, act, ...
+
+
+def restore_period(m: mujoco.MjModel, d: mujoco.MjData, record: list, period: int,
+                   world: int) -> None:
+    """Sets `d` to `world`'s state and controls at the start of control `period` of a
+    `MujocoC.simulate_models(record=...)` list, with the cold warm start the rollout gives every
+    period: `control_substeps` mj_steps from here replay that period's steps."""
+    state, ctrl = record[period]
+    mujoco.mj_setState(m, d, state[world], STATE)
+    d.ctrl[:] = ctrl[world]
+    d.qacc_warmstart[:] = 0.0
+
+
+class MujocoC(Backend):
+    name = "mujoco"
+    scales_meshes = True
+
+    def __init__(self, cfg: Config, num_threads: int = 0):
+        super().__init__(cfg)
+        self.m, self.idx = build_sensor_model(cfg)
+        self.num_threads = num_threads or cfg.run.num_threads or os.cpu_count() or 1
+        self._pool = mj_rollout.Rollout(nthread=self.num_threads)
+        self._datas: dict[int, list[mujoco.MjData]] = {}
+        self._hands: dict[bytes, mujoco.MjModel] = {}
+        self._mesh_supersets: dict[float, mujoco.MjModel] = {}
+
+    @property
+    def device(self) -> str:
+        s = "s" if self.num_threads > 1 else ""
+        return f"cpu (MuJoCo C, {self.num_threads} thread{s})"
+
+    def close(self) -> None:
+        self._pool.close()
+
+    def superset(self, scale: float) -> mujoco.MjModel:
+        """The superset MjModel whose object is `scale` x the compiled one: the superset
+        itself, or for a mesh at another size one compiled with the vertices scaled."""
+        if objects.scales_at_run_time(self.idx.shape) or float(np.float32(scale)) == 1.0:
+            return self.m
+        key = float(np.float32(scale))
+        m = self._mesh_supersets.get(key)
+        if m is None:
+            spec = build_sensor_spec(self.cfg)
+            mesh = spec.mesh(self.idx.shape)
+            mesh.uservert = (np.asarray(mesh.uservert, np.float64) * key).tolist()
+            m = spec.compile()
+            if (m.nq, m.nv, m.nu, m.nsensor) != (self.m.nq, self.m.nv, self.m.nu,
+                                                 self.m.nsensor):
+                raise RuntimeError("scaled-mesh model differs in structure from the superset")
+            self._mesh_supersets[key] = m
+        return m
+
+    def hand_model(self, active, length, height, scale) -> mujoco.MjModel:
+        """The superset with one hand's genome and object scale applied (cached)."""
+        scale = np.float32(scale)
+        key = (np.asarray(active, bool).tobytes() + np.asarray(length, np.float32).tobytes()
+               + np.asarray(height, np.float32).tobytes() + scale.tobytes())
+        hand = self._hands.get(key)
+        if hand is None:
+            if len(self._hands) > MAX_HAND_MODELS:
+                self._hands.clear()
+            base = self.superset(scale)
+            field_scale = scale if base is self.m else 1.0  # a scaled mesh is built at size
+            hand = apply_genome_c(base, active, length, height, field_scale, self.cfg, self.idx)
+            self._hands[key] = hand
+        return hand
+
+    def _simulate(self, worlds: Worlds) -> Outcome:
+        models = [self.hand_model(worlds.active[i], worlds.length[i], worlds.height[i],
+                                  worlds.scale[i]) for i in range(worlds.num_worlds)]
+        return self.simulate_models(models, self.idx, worlds)
+
+    def simulate_models(self, models, idx: SceneIndex, worlds: Worlds,
+                        record: list | None = None) -> Outcome:
+        """Runs the episode on given per-world models (all of one size signature).
+
+        `idx` may mark absent blocks with -1 (a model built with only the active blocks).
+        `record`, if a list, receives (state [W, nstate], ctrl [W, nu]) at the start of every
+        control period, after the script acted (full-physics state layout).
+        """
+        cfg, m = self.cfg, models[0]
+        n_sub = cfg.controller.control_substeps
+        n_ctrl = cfg.world.num_steps // n_sub
+        dt_ctrl = n_sub * cfg.world.timestep
+        active = np.asarray(worlds.active, bool)
+        n_world = active.shape[0]
+        f64 = lambda x: np.asarray(x, np.float64)  # noqa: E731
+        sv = episode.start_values(np, f64(worlds.angle), f64(worlds.offset), f64(worlds.scale),
+                                  f64(worlds.gap), idx)
+        nstate = mujoco.mj_stateSize(m, STATE)
+        q0 = initial_qpos(m, cfg, idx)
+        state = np.empty((n_world, nstate))
+        datas = self._datas.get(m.nbody)
+        if datas is None:
+            datas = self._datas[m.nbody] = [mujoco.MjData(m) for _ in range(self.num_threads)]
+        d = datas[0]
+        for i, hm in enumerate(models):
+            mujoco.mj_resetData(hm, d)
+            d.qpos[:] = q0
+            d.qpos[idx.slide_qpos] = sv.slide0[i]
+            mujoco.mj_forward(hm, d)
+            mujoco.mj_getState(hm, d, state[i], STATE)
+        init_state = state.copy()
+        qs, vs = slice(1, 1 + m.nq), slice(1 + m.nq, 1 + m.nq + m.nv)
+
+        ep = episode.start(np, (n_world,), np.float64)
+        touching = np.zeros(n_world, bool)
+        block_act = idx.block_actuator.reshape(-1)
+        block_act = block_act[block_act >= 0]
+        sensor_adr, sensor_block = touch_sensors(m)
+        flat_active = active.reshape(n_world, -1)
+        control = np.zeros((n_world, n_sub, m.nu))
+        warm = np.zeros((n_world, m.nv))
+        out_state = np.empty((n_world, n_sub, nstate))
+        out_sensor = np.empty((n_world, n_sub, m.nsensordata))
+
+        for k in range(n_ctrl):
+            ep = episode.check(np, ep, state[:, qs], state[:, vs])
+            state[ep.unstable] = init_state[ep.unstable]
+            ep, act = episode.control(np, ep, np.full(n_world, k * dt_ctrl), state[:, qs],
+                                      state[:, vs], active[:, :, 0], touching, sv, cfg, idx)
+            state[:, qs], state[:, vs] = episode.place_object(
+                np, state[:, qs], state[:, vs], act.appear, sv.pose, idx)
+            control[:, :, block_act] = act.joint_target[:, None, None]
+            control[:, :, idx.slide_actuator] = act.slide_target[:, None]
+            if record is not None:
+                record.append((state.copy(), control[:, 0].copy()))
+            # An explicit (cold) warm start per world: otherwise each world would start its
+            # solver from whatever world its thread ran last, and results would depend on the
+            # batch's make-up and the thread schedule.
+            self._pool.rollout(models, datas, state, control, nstep=n_sub,
+                               initial_warmstart=warm, state=out_state, sensordata=out_sensor,
+                               skip_checks=True)
+            z, dist, on_ground = episode.measure(np, out_state[:, :, qs], sv.half[:, None, :],
+                                                 cfg, idx)
+            for j in range(n_sub):
+                ep = episode.score_step(np, ep, z[:, j], dist[:, j], on_ground[:, j], cfg)
+            if m.nsensor:  # a hand-only model of an empty hand has no touch sensors
+                touching = ((out_sensor[:, -1, sensor_adr] > 0)
+                            & flat_active[:, sensor_block]).any(1)
+            state = out_state[:, -1].copy()
+
+        return episode.outcome(np, ep, state[:, qs], state[:, vs], sv.half, cfg, idx)

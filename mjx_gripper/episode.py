@@ -1,0 +1,176 @@
+"""One world's episode: the script once per control period, the thesis fitness every physics
+step, the outcome at the end. Written once against an array module `xp` (numpy or jax.numpy)
+and used by every backend (`backends/`): the JAX rollout calls it on one world inside
+vmap/scan, MuJoCo C on all W worlds between `mujoco.rollout` calls.
+
+A backend's loop over the `n_ctrl = num_steps // control_substeps` control periods is:
+
+    ep, sv = start(xp, batch), start_values(xp, angle, offset, scale, gap, idx)
+    for k in range(n_ctrl):
+        ep = check(xp, ep, qpos, qvel)           # flag NaN / runaway worlds
+        (reset the unstable worlds to their start state: keeps the solver cheap)
+        ep, act = control(xp, ep, k * dt_ctrl, qpos, qvel, palm_active, touching, sv,
+                          cfg, idx)
+        qpos, qvel = place_object(xp, qpos, qvel, act.appear, sv.pose, idx)
+        (set the servo targets act.joint_target and the slide target act.slide_target, then
+         step the physics control_substeps times; after each step:)
+            ep = score_step(xp, ep, *measure(xp, qpos, sv.half, cfg, idx), cfg)
+        (touching = an active block touches the object now)
+    return outcome(xp, ep, qpos, qvel, sv.half, cfg, idx)
+
+No Python control flow depends on array values, so the JAX rollout traces it as it stands.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from . import controller as ctl
+from . import objects
+from .config import Config
+from .fitness import Outcome, step_fitness
+
+MAX_SPEED = 1e3  # rad/s or m/s: a state moving faster than this has blown up
+
+
+class Episode(NamedTuple):
+    """What a world remembers between steps; every field has the batch shape [...]."""
+
+    script: ctl.ScriptState
+    fitness: Any  # thesis eq. 3 so far
+    init_h: Any  # m, object height when it appeared
+    prev_h: Any  # m, object height at the previous step
+    max_h: Any  # m, highest object height since it appeared
+    max_speed: Any  # m/s, the object's highest speed at a control step
+    unstable: Any  # bool, the state went non-finite or ran away
+
+
+class StartValues(NamedTuple):
+    """A world's sample, resolved: the object's half extents, its start pose, the slide's start."""
+
+    half: Any  # [..., 3], m
+    pose: Any  # [..., 7], object qpos when it appears
+    slide0: Any  # [...], m
+
+
+class Action(NamedTuple):
+    """One control decision."""
+
+    appear: Any  # bool [...], the object appears now
+    joint_target: Any  # float [...], rad/s, every hinge servo's velocity target
+    slide_target: Any  # float [...], m, the slide's position target
+
+
+def start(xp, shape=(), dtype=None) -> Episode:
+    """A fresh episode of batch shape `shape` (float32 unless `dtype`)."""
+    dtype = dtype or xp.float32
+    zero = xp.zeros(shape, dtype)
+    return Episode(ctl.initial_state(xp, shape), zero, zero, zero, zero, zero,
+                   xp.zeros(shape, bool))
+
+
+def start_values(xp, angle, offset, scale, gap, idx) -> StartValues:
+    """The start values of worlds with these samples (angle [...], offset [..., 2], scale [...],
+    gap [...]) on a model with static indices `idx` (scene.SceneIndex)."""
+    half = xp.asarray(idx.half_sizes, dtype=xp.asarray(angle).dtype) * scale[..., None]
+    pose = objects.start_pose(xp, idx.shape, angle, offset, half)
+    slide0 = objects.slide_start(xp, idx.shape, angle, half, idx.palm_height, gap)
+    return StartValues(half, pose, slide0)
+
+
+def _all_finite(xp, x):
+    return xp.all(xp.isfinite(x), axis=-1)
+
+
+def check(xp, ep: Episode, qpos, qvel) -> Episode:
+    """Flags worlds whose state is non-finite or faster than MAX_SPEED (they stay flagged)."""
+    if xp is np:  # NaN comparisons are expected here
+        with np.errstate(invalid="ignore"):
+            fast = np.max(np.abs(qvel), axis=-1) < MAX_SPEED
+    else:
+        fast = xp.max(xp.abs(qvel), axis=-1) < MAX_SPEED
+    bad = ~(_all_finite(xp, qpos) & _all_finite(xp, qvel) & fast)
+    return ep._replace(unstable=ep.unstable | bad)
+
+
+def control(xp, ep: Episode, t, qpos, qvel, palm_active, touching, sv: StartValues,
+           cfg: Config, idx) -> tuple[Episode, Action]:
+    """The script's decision at time t (s) from the state at the start of the period (after the
+    unstable worlds were reset): the object's speed is sampled, the object may appear, the
+    servo and slide targets are set. palm_active: bool [..., 5], the slots with a finger."""
+    od = idx.object_dof
+    closing = (ep.script.phase == ctl.CLOSE) & ~ep.unstable
+    speed = xp.where(closing, xp.linalg.norm(qvel[..., od:od + 3], axis=-1), 0.0)
+    palm_qpos = idx.block_qpos[:, 0]
+    palm_qpos = palm_qpos * (palm_qpos >= 0)  # absent slots (-1) are masked by palm_active
+    script, joint_target, slide_target, appear = ctl.script_step(
+        xp, ep.script, t, qpos[..., palm_qpos], palm_active, touching, sv.slide0, cfg)
+    z0 = sv.pose[..., 2]
+    ep = ep._replace(
+        script=script,
+        max_speed=xp.fmax(ep.max_speed, speed),
+        init_h=xp.where(appear, z0, ep.init_h),
+        prev_h=xp.where(appear, z0, ep.prev_h),
+        max_h=xp.where(appear, z0, ep.max_h),
+    )
+    return ep, Action(appear, joint_target, slide_target)
+
+
+def place_object(xp, qpos, qvel, appear, pose, idx):
+    """qpos/qvel with the object put at `pose`, at rest, in the worlds where it appears."""
+    oq, od = idx.object_qpos, idx.object_dof
+    nq, nv = qpos.shape[-1], qvel.shape[-1]
+    batch = qpos.shape[:-1]
+    pose_q = xp.concatenate([xp.zeros(batch + (oq,), qpos.dtype), pose.astype(qpos.dtype),
+                             xp.zeros(batch + (nq - oq - 7,), qpos.dtype)], -1)
+    in_q = (xp.arange(nq) >= oq) & (xp.arange(nq) < oq + 7)
+    in_v = (xp.arange(nv) >= od) & (xp.arange(nv) < od + 6)
+    here = appear[..., None]
+    return (xp.where(here & in_q, pose_q, qpos),
+            xp.where(here & in_v, xp.zeros((), qvel.dtype), qvel))
+
+
+def measure(xp, qpos, half, cfg: Config, idx):
+    """(height, horizontal distance from the palm axis, on the ground) of the object; qpos
+    [..., nq], half broadcastable to [..., 3]."""
+    oq = idx.object_qpos
+    z = qpos[..., oq + 2]
+    rot_zz = objects.quat_zrow(xp, qpos[..., oq + 3:oq + 7])
+    low = objects.lowest_point(xp, idx.shape, z, rot_zz, half)
+    return (z, xp.linalg.norm(qpos[..., oq:oq + 2], axis=-1),
+            low <= cfg.fitness.ground_tolerance)
+
+
+def score_step(xp, ep: Episode, z, distance, on_ground, cfg: Config) -> Episode:
+    """The thesis fitness of one physics step, counted from the object's appearance."""
+    live = ep.script.phase == ctl.CLOSE
+    term = step_fitness(xp, z, ep.prev_h, ep.init_h, distance, on_ground,
+                        cfg.world.palm_radius, cfg.fitness.ground_free_bonus)
+    return ep._replace(
+        fitness=ep.fitness + xp.where(live, xp.nan_to_num(term), 0.0),
+        prev_h=xp.where(live, z, ep.prev_h),
+        max_h=xp.where(live, xp.fmax(ep.max_h, z), ep.max_h),
+    )
+
+
+def outcome(xp, ep: Episode, qpos, qvel, half, cfg: Config, idx) -> Outcome:
+    """The world's Outcome from its final state (float32 / bool fields)."""
+    z, dist, on_ground = measure(xp, qpos, half, cfg, idx)
+    unstable = ep.unstable | ~(_all_finite(xp, qpos) & _all_finite(xp, qvel))
+    s = ep.script
+    appeared = s.phase == ctl.CLOSE
+    f32 = xp.float32
+    return Outcome(
+        fitness=xp.where(unstable, cfg.fitness.unstable_fitness, ep.fitness).astype(f32),
+        max_height=xp.where(appeared, ep.max_h - ep.init_h, 0.0).astype(f32),
+        final_height=xp.where(appeared, z - ep.init_h, 0.0).astype(f32),
+        touched=s.t_touch >= 0,
+        touch_time=s.t_touch.astype(f32),
+        lift_time=s.t_lift.astype(f32),
+        ground_contact_end=on_ground,
+        final_distance=dist.astype(f32),
+        unstable=unstable,
+        max_speed=ep.max_speed.astype(f32),
+    )
