@@ -5,7 +5,9 @@
 #   make evolve OBJECT=box SIZE=large SEED=3     any object/size/seed
 #   make evolve POPULATION=100 GENERATIONS=250               thesis scale, on a GPU
 #   make evolve ARGS="--set ga.mutation_rate=0.2 --resume"   any other `mjx-gripper evolve` option
-#   make test                                    the test suite on the JAX CPU backend
+#   make test                                    the core tests (under 4 minutes on 2 cores)
+#   make test-all                                the slower tier: Warp, sharding, MJX inertness,
+#                                                the notebook, long physics checks (.ci/run runs it)
 
 OBJECT ?= sphere
 SIZE ?= medium
@@ -49,7 +51,10 @@ evolve: $(VENV)/.installed
 test: $(VENV)/.installed
 	JAX_PLATFORMS=cpu $(VENV)/bin/pytest -q
 
-.PHONY: evolve test
+test-all: $(VENV)/.installed
+	JAX_PLATFORMS=cpu $(VENV)/bin/pytest -q --all -m slow
+
+.PHONY: evolve test test-all
 
 # ---- judging evolved hands (robustness, sweeps, report, picture; README.md)
 #   make robustness                              the five robustness scenarios on the best hand
@@ -86,7 +91,9 @@ render: $(VENV)/.installed
 # make bench: MJX rollout speed per batch size (worlds) on JAX's default device (on an NVIDIA GPU
 # with warp-lang: MuJoCo Warp, then MJX's JAX backend) and the MuJoCo C peer on every core; JSON
 # in benchmarks/results/. On a GPU: make bench BENCH_ARGS="--batches 400,4000,16000,64000"; on a
-# CPU keep it tiny, e.g. BENCH_ARGS="--batches 8 --steps 50 --peer 8".
+# CPU keep it tiny, e.g. BENCH_ARGS="--batches 8 --steps 50 --peer 8". The backends' outcome
+# classes against MuJoCo C: BENCH_ARGS="--check"; seconds a generation of 10 runs x 3
+# generations: BENCH_ARGS="--evolve 10:3" (mjx-gripper bench --help; benchmarks/README.md).
 BENCH_ARGS ?=
 
 bench: $(VENV)/.installed

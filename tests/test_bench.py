@@ -3,9 +3,12 @@ table. Speed itself is measured by `make bench` on real hardware, never asserted
 
 import json
 
+import pytest
+
 from mjx_gripper.cli import main
 
 
+@pytest.mark.slow  # its own MJX compile: the slower tier
 def test_bench_writes_results(tmp_path, capsys):
     # the same program as tests/test_sharding.py's one-device run: one compile serves both
     status = main(["bench", "--object", "sphere", "--size", "large", "--batches", "5",

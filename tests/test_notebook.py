@@ -33,6 +33,7 @@ def tiny_env(tmp_path):
             os.environ[k] = v
 
 
+@pytest.mark.slow
 def test_notebook_runs_a_tiny_sweep(tiny_env):
     nb = nbformat.read(NOTEBOOK, as_version=4)
     NotebookClient(nb, timeout=300, kernel_name="python3",
