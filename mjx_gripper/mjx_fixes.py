@@ -1,6 +1,6 @@
 """Two corrections to MJX 3.17's JAX backend so that it simulates our grasps as MuJoCo C does.
 
-`install()` (called by `rollout.make_rollout` for the JAX backend only; MuJoCo C and MuJoCo Warp
+`install()` (called by the `mjx` backend, `backends/mjx.py`, only; MuJoCo C and MuJoCo Warp
 are untouched) puts both into MJX, once per process.
 
 **1. Saturated actuators in `implicitfast`.** MuJoCo C's `mjd_actuator_vel` (engine_derivative.c)
