@@ -4,7 +4,7 @@ Usage: python benchmarks/agreement.py [--n 64] [--seed 0] [--shape sphere] [--si
            [--angle 0] [--backend mjx] [--steps 4000] [--set KEY=VALUE ...]
            [--mjx-as-is | --mjx-servo-only] [--tag TAG] [--out DIR]
 
-Draws N random hands (`bench.bench_hands`: 0-3 blocks per finger), each with the object turned
+Draws N random hands (`bench.random_hands`: 0-3 blocks per finger), each with the object turned
 ANGLE deg about x (default 0; the sphere has only that one), no offset. MuJoCo C runs every
 world at the nominal pose and under tiny perturbations of it (object offset 1e-6 m along +x, +y
 and -x, angle +1e-5 rad): a world whose C class (`fitness.classify`) is the same in all of them
@@ -15,9 +15,9 @@ persistent cache). `--mjx-as-is` runs MJX without `mjx_gripper.mjx_fixes` (the b
 benchmarks/NOTES.md section 20); `--mjx-servo-only` with its servo correction but MJX's own
 capsule-box contacts (the baseline of section 21). Prints the class agreement on the C-stable
 worlds and, per disagreement, both engines' class, peak object speed, touch time and final
-height; writes OUT/cpu-agreement-<shape>-<size>[-a<ANGLE>]-<backend>-n<N>-s<seed>[-as-is |
--servo-only][-TAG].json (OUT: benchmarks/results). 64 worlds x 4000 steps took ~11 min with
-compile on the shared 2-core CPU.
+height; writes OUT/<device>-agreement-<shape>-<size>[-a<ANGLE>]-<backend>-n<N>-s<seed>[-as-is
+| -servo-only][-TAG].json (OUT: benchmarks/results; <device> is cpu on a CPU). 64 worlds x 4000
+steps took ~11 min with compile on the shared 2-core CPU.
 """
 
 from __future__ import annotations
@@ -30,10 +30,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mjx_gripper.bench import bench_hands
 from mjx_gripper.config import load_config
 from mjx_gripper.fitness import CLASS_NAMES, classify
-from mjx_gripper.scene import palm_gap, size_scale
+from mjx_gripper.objects import palm_gap, size_scale
+from mjx_gripper.reference import random_hands
+from mjx_gripper.worlds import Worlds, as_worlds
 
 RESULTS = Path(__file__).resolve().parent / "results"
 PERTURBATIONS = {  # name -> (offset x, offset y, angle), m, m, rad
@@ -45,33 +46,34 @@ PERTURBATIONS = {  # name -> (offset x, offset y, angle), m, m, rad
 }
 
 
-def agreement_worlds(cfg, n: int, seed: int, angle_deg: float | None = None):
-    """Flat world arrays (Evaluator.worlds' arguments) of n random hands, the object turned
-    angle_deg about x (default: the config's first angle), no offset: (active, length, height,
-    angle, offset, scale, gap)."""
-    active, length, height = bench_hands(cfg, n, seed)
+def agreement_worlds(cfg, n: int, seed: int, angle_deg: float | None = None) -> Worlds:
+    """The worlds (`worlds.Worlds`) of n random hands, the object turned angle_deg about x
+    (default: the config's first angle), no offset, the configured size and gap."""
+    active, length, height = random_hands(cfg, n, seed)
     if angle_deg is None:
         angle_deg = cfg.object.angles[0]
-    angle = np.full(n, np.deg2rad(angle_deg), np.float32)
-    return (active, length, height, angle, np.zeros((n, 2), np.float32),
-            np.full(n, size_scale(cfg), np.float32), np.full(n, palm_gap(cfg), np.float32))
+    return as_worlds(active, length, height, np.full(n, np.deg2rad(angle_deg)),
+                     np.zeros((n, 2)), np.full(n, size_scale(cfg)), np.full(n, palm_gap(cfg)))
 
 
-def c_stability(cfg, worlds, perturbations=PERTURBATIONS, num_threads: int = 0):
+def c_stability(cfg, worlds: Worlds, perturbations=PERTURBATIONS, num_threads: int = 0):
     """MuJoCo C classes of the worlds under each perturbation: ({name: int8[W]}, the nominal
-    Outcome, bool[W] C-stable: the same class under every perturbation)."""
-    from mjx_gripper.mujoco_c import MujocoRollout
+    Outcome, bool[W] C-stable: the same class under every perturbation). The perturbed poses
+    stay float64 (MuJoCo C's precision: 1e-5 rad is a few float32 steps at 135 deg)."""
+    from mjx_gripper.backends.mujoco_c import MujocoC
 
-    active, length, height, angle, offset, scale, gap = worlds
-    roll = MujocoRollout(cfg, num_threads)
+    peer = MujocoC(cfg, num_threads)
     classes, nominal = {}, None
-    for name, (dx, dy, da) in perturbations.items():
-        off = np.asarray(offset, np.float64) + np.array([dx, dy])
-        out = roll(active, length, height, np.asarray(angle, np.float64) + da, off, scale, gap)
-        classes[name] = classify(out, cfg)
-        if name == "nominal":
-            nominal = out
-    roll.close()
+    try:
+        for name, (dx, dy, da) in perturbations.items():
+            out = peer.simulate(worlds._replace(
+                angle=np.asarray(worlds.angle, np.float64) + da,
+                offset=np.asarray(worlds.offset, np.float64) + np.array([dx, dy])))
+            classes[name] = classify(out, cfg)
+            if name == "nominal":
+                nominal = out
+    finally:
+        peer.close()
     c = np.stack(list(classes.values()))
     return classes, nominal, (c == c[0]).all(0)
 
@@ -148,8 +150,10 @@ def main(argv=None) -> dict:
     mjx_fixes.CAPSULE_BOX = not args.mjx_servo_only
 
     t0 = time.perf_counter()
-    x_out = Evaluator(cfg, backend=args.backend).worlds(*worlds)
+    ev = Evaluator(cfg, backend=args.backend)
+    x_out = ev.simulate(worlds)
     x_s = time.perf_counter() - t0
+    ev.close()
     res = compare(cfg, c_out, x_out, stable)
     fixes = [] if args.backend != "mjx" or args.mjx_as_is else (
         ["servo"] + ([] if args.mjx_servo_only else ["capsule_box"]))
@@ -176,7 +180,8 @@ def main(argv=None) -> dict:
     tag = ("-as-is" if args.mjx_as_is else "-servo-only" if args.mjx_servo_only else "")
     tag += f"-{args.tag}" if args.tag else ""
     pose = f"-a{args.angle:g}" if args.angle else ""
-    name = (f"cpu-agreement-{args.shape}-{args.size}{pose}-{args.backend}-n{args.n}"
+    kind = jax.devices()[0].device_kind.replace(" ", "_").replace("/", "_")  # cpu on a CPU
+    name = (f"{kind}-agreement-{args.shape}-{args.size}{pose}-{args.backend}-n{args.n}"
             f"-s{args.seed}{tag}")
     path = out / f"{name}.json"
     path.write_text(json.dumps(res, indent=1))

@@ -5,7 +5,7 @@ Usage: python benchmarks/replica_spread.py [--out benchmarks/results] [--shape c
            [--angles 45,135] [--replicas 8] [--lifting POOL] [--steps 4000] [--seed 0]
            [--tag TAG] [--skip-cost] [--skip-spread]
 
-(a) cost: one evaluation of `--hands` random hands (`bench.bench_hands`: 0-3 blocks a finger)
+(a) cost: one evaluation of `--hands` random hands (`bench.random_hands`: 0-3 blocks a finger)
     in the object's training samples (the four configured angles) with `fitness.replicas` = K,
     for each K of `--ks`: wall time and env-steps/s, one call per K (S x K worlds a hand).
 (b) spread: `--spread-hands` random hands (another draw) on the tilted `--angles`, each
@@ -56,11 +56,11 @@ def _concat(a, b):
 
 def cost(cfg, hands: int, ks: list[int], seed: int) -> list[dict]:
     """One evaluation of `hands` random hands per K; wall time, env-steps/s, load average."""
-    from mjx_gripper.bench import bench_hands
     from mjx_gripper.evaluation import Evaluator
+    from mjx_gripper.reference import random_hands
     from mjx_gripper.samples import fitness_samples
 
-    genomes = _genomes(*bench_hands(cfg, hands, seed=seed))
+    genomes = _genomes(*random_hands(cfg, hands, seed=seed))
     ev = Evaluator(cfg, backend="mujoco")
     rows = []
     try:
@@ -125,12 +125,12 @@ def summarise(fitness: np.ndarray, credit: np.ndarray, category: np.ndarray,
 
 def lifting_hands(cfg, pool: int, hands: int, seed: int):
     """The first `hands` of `pool` random hands that lift the object in a nominal sample."""
-    from mjx_gripper.bench import bench_hands
     from mjx_gripper.evaluation import Evaluator
     from mjx_gripper.fitness import classify
+    from mjx_gripper.reference import random_hands
     from mjx_gripper.samples import training_samples
 
-    arrays = bench_hands(cfg, pool, seed=seed + 2)
+    arrays = random_hands(cfg, pool, seed=seed + 2)
     ev = Evaluator(cfg, backend="mujoco")
     try:
         t = time.perf_counter()
@@ -149,9 +149,9 @@ def spread(cfg, hands: int, nudges: int, replicas: int, seed: int,
            lifting: int = 0) -> dict:
     """Fitness of `hands` random hands under `nudges` 1 um nudges with K = 1 and K = replicas
     (`lifting`: from a pool of that many, the hands that lift)."""
-    from mjx_gripper.bench import bench_hands
     from mjx_gripper.evaluation import Evaluator
     from mjx_gripper.judging import judge
+    from mjx_gripper.reference import random_hands
     from mjx_gripper.samples import fitness_samples, training_samples
 
     one = training_samples(cfg)
@@ -162,7 +162,7 @@ def spread(cfg, hands: int, nudges: int, replicas: int, seed: int,
         arrays, kept = lifting_hands(cfg, lifting, hands, seed)
         hands = len(kept)
     else:
-        arrays, kept = bench_hands(cfg, hands, seed=seed + 1), None
+        arrays, kept = random_hands(cfg, hands, seed=seed + 1), None
     genomes = _genomes(*arrays)
     rng = np.random.default_rng(np.random.SeedSequence([seed, 1_000_000]))
     phi = rng.uniform(0, 2 * np.pi, nudges)

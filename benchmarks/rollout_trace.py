@@ -1,4 +1,4 @@
-"""Where the whole Warp rollout's time goes: a `jax.profiler` trace (run on the GPU machine).
+"""Where the whole Warp rollout's time goes on a GPU: a `jax.profiler` trace.
 
 Usage: python benchmarks/rollout_trace.py OUTDIR [NAME] [WORLDS,...] [STEPS] [MODE,...]
        python benchmarks/rollout_trace.py --per-step RAW.trace.json.gz
@@ -22,7 +22,20 @@ Warp graph launch to finish (cuStreamSynchronize after Warp's cuGraphLaunch); UN
 the rollout's inner loop N steps an iteration; XLA_FLAGS are recorded. Writes OUTDIR/NAME.json
 and prints a summary; with KEEP=1 also the first W's optimized HLO and raw trace
 (OUTDIR/hlo-<W>.txt.gz, trace-<W>.json.gz). TRACE_DIR (default /tmp/traces) holds the traces.
+
+The variants of benchmarks/NOTES.md section 14 (one process each; NAME is the variant's name):
+  base      KEEP=1 and MODE rollout,bare (every other variant: MODE rollout)
+  unroll10  UNROLL=10
+  nocb      XLA_FLAGS=--xla_gpu_enable_command_buffer=  (XLA's command buffers off)
+  tol6      SET=physics.tolerance=1e-6
+  sync      SYNC=1
+  gmin1     XLA_FLAGS=--xla_gpu_graph_min_graph_size=1
+  syncg     SYNC=1 and gmin1's XLA_FLAGS
+  itN       SET=physics.iterations=N
+(The `fused` variant, SET=run.warp_fused=true, timed the fused Warp period that is gone: this
+script at commit 9017f3e.)
 """
+import argparse
 import gzip
 import json
 import math
@@ -36,11 +49,8 @@ from pathlib import Path
 import jax
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # warp_profile, for `bare`
-
-from mjx_gripper.bench import bench_worlds  # noqa: E402
-from mjx_gripper.config import load_config  # noqa: E402
-from mjx_gripper.evaluation import Evaluator  # noqa: E402
+from mjx_gripper.bench import bench_worlds
+from mjx_gripper.config import load_config
 
 
 def load_trace(log_dir: Path) -> dict:
@@ -215,9 +225,11 @@ def bare_scan(w: int, steps: int):
     """mjx.step (impl warp) in a lax.scan over w copies of warp_profile's mid-grasp state."""
     import jax.numpy as jnp
     from mujoco import mjx
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/: warp_profile
     from warp_profile import profiled_state
 
-    from mjx_gripper.rollout import constraint_rows, contact_slots
+    from mjx_gripper.backends.warp import constraint_rows, contact_slots
 
     _, mjm, mjd, *_ = profiled_state()
     cpw = contact_slots(mjx.put_model(mjm))
@@ -235,16 +247,29 @@ def bare_scan(w: int, steps: int):
     return jax.jit(jax.vmap(one)), (tile(mjd.qpos), tile(mjd.qvel), tile(mjd.ctrl))
 
 
-if __name__ == "__main__" and sys.argv[1:2] == ["--per-step"]:
-    # python benchmarks/rollout_trace.py --per-step RAW.trace.json.gz: re-cut a kept raw trace
-    with gzip.open(sys.argv[2], "rb") as fp:
-        print(json.dumps(per_step(json.load(fp)), indent=1))
-elif __name__ == "__main__":
-    out = Path(sys.argv[1])
-    name = sys.argv[2] if len(sys.argv) > 2 else "trace"
-    worlds = [int(x) for x in (sys.argv[3] if len(sys.argv) > 3 else "400,16000").split(",")]
-    steps = int(sys.argv[4]) if len(sys.argv) > 4 else 1000
-    modes = (sys.argv[5] if len(sys.argv) > 5 else "rollout,bare").split(",")
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("out", metavar="OUTDIR", nargs="?")
+    p.add_argument("name", metavar="NAME", nargs="?", default="trace")
+    p.add_argument("worlds", metavar="WORLDS,...", nargs="?", default="400,16000")
+    p.add_argument("steps", metavar="STEPS", type=int, nargs="?", default=1000)
+    p.add_argument("modes", metavar="MODE,...", nargs="?", default="rollout,bare",
+                   help="rollout, bare (default both)")
+    p.add_argument("--per-step", metavar="RAW.trace.json.gz",
+                   help="re-cut a kept raw trace into steps, print it and stop")
+    cli = p.parse_args(argv)
+    if cli.per_step:
+        with gzip.open(cli.per_step, "rb") as fp:
+            print(json.dumps(per_step(json.load(fp)), indent=1))
+        return
+    if cli.out is None:
+        p.error("OUTDIR is required (or --per-step RAW.trace.json.gz)")
+    out = Path(cli.out)
+    name = cli.name
+    worlds = [int(x) for x in cli.worlds.split(",")]
+    steps = cli.steps
+    modes = cli.modes.split(",")
     keep = os.environ.get("KEEP") == "1"  # the first W's HLO and raw rollout trace to OUTDIR
     out.mkdir(parents=True, exist_ok=True)
     logs = Path(os.environ.get("TRACE_DIR", "/tmp/traces")) / name
@@ -252,15 +277,12 @@ elif __name__ == "__main__":
     overrides = {"object.shape": "capsule", "object.size": "large", "world.num_steps": steps}
     overrides.update(kv.split("=", 1) for kv in os.environ.get("SET", "").split(",") if kv)
     cfg = load_config(overrides=overrides)
-    ev = Evaluator(cfg, backend="warp") if "rollout" in modes else None
     unroll = int(os.environ.get("UNROLL", "1"))  # inner-loop unroll of the rollout
-    if ev is not None and unroll != 1:
-        from mjx_gripper.rollout import initial_qpos, make_rollout
-        from mjx_gripper.scene import build_model
+    backend = None
+    if "rollout" in modes:
+        from mjx_gripper.backends.warp import WarpBackend
 
-        m, _ = build_model(cfg)
-        ev._rollout = jax.jit(make_rollout(cfg, ev._mx, ev.idx, initial_qpos(m, cfg, ev.idx),
-                                           ev._warp, unroll=unroll))
+        backend = WarpBackend(cfg, unroll=unroll)
     if os.environ.get("SYNC") == "1":  # the host waits for each Warp graph before going on
         import warp as wp
 
@@ -280,10 +302,10 @@ elif __name__ == "__main__":
                "xla_flags": os.environ.get("XLA_FLAGS", ""), "by_worlds": {}}
     for i, w in enumerate(worlds):
         res = results["by_worlds"][str(w)] = {}
-        if ev is not None:
-            args = ev.device_args(bench_worlds(cfg, w))
+        if backend is not None:
+            args = backend.device_args(bench_worlds(cfg, w))
             t0 = time.perf_counter()
-            compiled = ev._rollout.lower(*args).compile()
+            compiled = backend.rollout.lower(*args).compile()
             res["compile_s"] = time.perf_counter() - t0
             hlo = compiled.as_text()
             if keep and i == 0:
@@ -303,3 +325,9 @@ elif __name__ == "__main__":
             res["bare"] = trace_call(fn, bargs, logs / f"bare-{w}", steps_bare)
             print_summary(f"{device} {name} bare mjx.step scan W={w}", res["bare"])
         (out / f"{name}.json").write_text(json.dumps(results, indent=1))
+    if backend is not None:
+        backend.close()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,4 +1,4 @@
-"""Where a MuJoCo Warp step's time goes (run on the GPU machine; results to OUTDIR).
+"""Where a MuJoCo Warp step's time goes on a GPU (results to OUTDIR).
 
 Usage: python benchmarks/warp_profile.py OUTDIR [WORLDS,...] [SHAPE] [SIZE]
 
@@ -18,16 +18,15 @@ That state is copied into W worlds and stepped on the GPU in three layers:
                 100- and a 50-step scan (what MJX and XLA add on top of warp_graph)
   mjx_ffi_tol6  as mjx_ffi with opt.tolerance 1e-6: MJX passes MuJoCo's 1e-8 to the float32
                 solver, where mujoco_warp's own put_model raises it to 1e-6
-  mjx_ffi_10    as mjx_ffi, but 10 steps (one control period) per custom call
-                (warp_period.steps_call, as the rollout with run.warp_fused): what one call per
-                step costs
-The rollout itself (script, fitness, touch sensors on top) is `make bench --backend warp`.
+(The `mjx_ffi_10` row, 10 steps a custom call through the fused Warp period that is gone, is
+history: this script at commit 9017f3e.) The rollout itself (script, fitness, touch sensors on
+top) is `mjx-gripper bench --backend warp`.
 Prints a table and writes OUTDIR/warp-profile-<shape>-<size>.json.
 """
+import argparse
 import copy
 import ctypes
 import json
-import sys
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -41,11 +40,11 @@ from mujoco import mjx
 from mujoco.mjx.third_party import mujoco_warp as mjw
 from mujoco.mjx.third_party.mujoco_warp._src import warp_util
 
+from mjx_gripper.backends.mujoco_c import MujocoC, restore_period
+from mjx_gripper.backends.warp import constraint_rows, contact_slots
 from mjx_gripper.config import load_config
-from mjx_gripper.mujoco_c import MujocoRollout, restore_period
+from mjx_gripper.objects import size_scale
 from mjx_gripper.reference import reference_worlds
-from mjx_gripper.rollout import constraint_rows, contact_slots
-from mjx_gripper.warp_period import steps_call
 
 
 def profiled_state(shape: str = "capsule", size: str = "large", n_hands: int = 8):
@@ -53,11 +52,14 @@ def profiled_state(shape: str = "capsule", size: str = "large", n_hands: int = 8
     bench hands run by MuJoCo C through the script; the hand and control period (after the
     object appears) with the most contacts, its state and controls set, forward computed."""
     cfg = load_config(overrides={"object.shape": shape, "object.size": size})
-    roll = MujocoRollout(cfg, 1)
-    active, length, height, angle, offset, scale = reference_worlds(cfg, ["full"], n_hands - 1)
-    models = [roll.hand_model(active[i], length[i], height[i], scale[i]) for i in range(n_hands)]
+    peer = MujocoC(cfg, 1)
+    worlds = reference_worlds(cfg, ["full"], n_hands - 1)
+    worlds = worlds._replace(scale=np.full(n_hands, size_scale(cfg), np.float32))  # SIZE
+    models = [peer.hand_model(worlds.active[i], worlds.length[i], worlds.height[i],
+                              worlds.scale[i]) for i in range(n_hands)]
     record = []
-    roll.simulate(models, roll.idx, active, angle, offset, scale, None, record=record)
+    peer.simulate_models(models, peer.idx, worlds, record=record)
+    peer.close()
     first = int(0.4 / (cfg.controller.control_substeps * cfg.world.timestep))
     best = (-1, 0, 0)
     for k in range(first, len(record)):
@@ -109,12 +111,18 @@ def graph_step(mw, d, n) -> tuple[float, int | None]:
     return 1e3 * (time.perf_counter() - t0) / n, graph_nodes(cap.graph)
 
 
-if __name__ == "__main__":
-    out = Path(sys.argv[1])
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("out", metavar="OUTDIR")
+    p.add_argument("worlds", metavar="WORLDS,...", nargs="?", default="400,4000,16000")
+    p.add_argument("shape", metavar="SHAPE", nargs="?", default="capsule")
+    p.add_argument("size", metavar="SIZE", nargs="?", default="large")
+    cli = p.parse_args(argv)
+    out = Path(cli.out)
     out.mkdir(parents=True, exist_ok=True)
-    worlds = [int(x) for x in (sys.argv[2] if len(sys.argv) > 2 else "400,4000,16000").split(",")]
-    shape = sys.argv[3] if len(sys.argv) > 3 else "capsule"
-    size = sys.argv[4] if len(sys.argv) > 4 else "large"
+    worlds = [int(x) for x in cli.worlds.split(",")]
+    shape, size = cli.shape, cli.size
     wp.config.quiet = True
     cfg, mjm, mjd, hand, period, ncon = profiled_state(shape, size)
     cpw = contact_slots(mjx.put_model(mjm))
@@ -126,7 +134,6 @@ if __name__ == "__main__":
            "iterations_cap": mjm.opt.iterations, "by_worlds": {}}
     print(f"{res['device']}  {shape}/{size}  hand {hand}, period {period}: {ncon} contacts, "
           f"nv {mjm.nv}, ngeom {mjm.ngeom}")
-    step10 = steps_call(10)
     for w in worlds:
         r = {}
         mw = mjw.put_model(mjm)
@@ -171,32 +178,29 @@ if __name__ == "__main__":
         qvel = jnp.tile(jnp.asarray(mjd.qvel, jnp.float32), (w, 1))
         ctrl = jnp.tile(jnp.asarray(mjd.ctrl, jnp.float32), (w, 1))
 
-        def scan(n, model, step, per_call):
+        def scan(n, model):
             def one(q, v, c):
                 dd = d0.replace(qpos=q, qvel=v, ctrl=c)  # noqa: B023 - used in this iteration
 
                 def body(x, _):
-                    x = step(model, x)
+                    x = mjx.step(model, x)
                     return x, x._impl.solver_niter
-                dd, niter = jax.lax.scan(body, dd, None, length=n // per_call)
+                dd, niter = jax.lax.scan(body, dd, None, length=n)
                 return dd.qpos, niter
             return jax.jit(jax.vmap(one))
 
         mjm6 = copy.copy(mjm)
         mjm6.opt.tolerance = 1e-6
         mx6 = mjx.put_model(mjm6, impl="warp")
-        for key, model, step, per_call in (("mjx_ffi", mx, mjx.step, 1),
-                                           ("mjx_ffi_tol6", mx6, mjx.step, 1),
-                                           ("mjx_ffi_10", mx, step10, 10)):
+        for key, model in (("mjx_ffi", mx), ("mjx_ffi_tol6", mx6)):
             times = {}
             for n in (50, 100):
-                f = scan(n, model, step, per_call)
+                f = scan(n, model)
                 t0 = time.perf_counter()
-                qn, niter = jax.block_until_ready(f(qpos, qvel, ctrl))
-                if per_call == 1:
-                    niter = np.asarray(niter).reshape(w, n // per_call, -1).max(-1)
-                    r[f"{key}_niter_mean"] = float(niter.mean())
-                    r[f"{key}_niter_batch_max_mean"] = float(niter.max(0).mean())
+                _, niter = jax.block_until_ready(f(qpos, qvel, ctrl))
+                niter = np.asarray(niter).reshape(w, n, -1).max(-1)
+                r[f"{key}_niter_mean"] = float(niter.mean())
+                r[f"{key}_niter_batch_max_mean"] = float(niter.max(0).mean())
                 times[f"compile_{n}_s"] = time.perf_counter() - t0
                 runs = []
                 for _ in range(3):
@@ -204,11 +208,8 @@ if __name__ == "__main__":
                     jax.block_until_ready(f(qpos, qvel, ctrl))
                     runs.append(time.perf_counter() - t0)
                 times[n] = float(np.median(runs))
-                r[f"{key}_qpos_{n}"] = np.asarray(qn[0]).tolist()
             r[f"{key}_ms"] = 1e3 * (times[100] - times[50]) / 50
             r[f"{key}_compile_s"] = times["compile_50_s"]
-        r["ffi_10_equals_ffi"] = all(r.pop(f"mjx_ffi_10_qpos_{n}") == r.pop(f"mjx_ffi_qpos_{n}")
-                                     for n in (50, 100))
         res["by_worlds"][str(w)] = r
         print(f" W={w}: {r['kernels_per_step']} kernels a step, {r['kernel_gpu_ms']:.3f} ms of "
               f"kernel time (eager), solver iterations {r['solver_niter']}, "
@@ -221,13 +222,15 @@ if __name__ == "__main__":
                   f"({r['warp_graph_no_conditional_nodes']} nodes)")
             for key, ms in sorted(r["trace_ms"].items()):
                 print(f"     {key:40s} {ms:8.3f} ms")
-        for key in ("mjx_ffi", "mjx_ffi_tol6", "mjx_ffi_10"):
-            niter = (f", solver iterations {r[key + '_niter_mean']:.2f} a world-step, "
-                     f"{r[key + '_niter_batch_max_mean']:.2f} the batch max"
-                     if key + "_niter_mean" in r else "")
+        for key in ("mjx_ffi", "mjx_ffi_tol6"):
             print(f"   {key.replace('_', ' ')} in scan {r[key + '_ms']:.3f} ms/step "
-                  f"({w / r[key + '_ms'] * 1e3:,.0f} env-steps/s){niter}")
-        print(f"   10 steps a call gives the same world 0 qpos: {r['ffi_10_equals_ffi']}")
+                  f"({w / r[key + '_ms'] * 1e3:,.0f} env-steps/s), solver iterations "
+                  f"{r[key + '_niter_mean']:.2f} a world-step, "
+                  f"{r[key + '_niter_batch_max_mean']:.2f} the batch max")
         for name, c, ms in r["top_kernels"][:8]:
             print(f"     {c:4d} x {name[:60]:60s} {ms:8.3f} ms")
         (out / f"warp-profile-{shape}-{size}.json").write_text(json.dumps(res, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -60,15 +60,27 @@ def load_reference_hands(path: str | Path = REFERENCE_FILE) -> dict[str, Referen
     return hands
 
 
+def random_hands(cfg, n: int, seed: int = 0):
+    """n random hands (active, length, height): each finger 0..3 blocks, drawn uniformly, so
+    that checks and benchmarks see realistic contact loads, not generation 0's three-block hands
+    only; sizes uniform in the config's bounds."""
+    rng = np.random.default_rng(seed)
+    w = cfg.world
+    depth = rng.integers(0, 4, (n, 5))
+    active = np.arange(3)[None, None, :] < depth[:, :, None]
+    length = np.where(active, rng.uniform(w.length_min, w.length_max, (n, 5, 3)), 0.0)
+    height = np.where(active, rng.uniform(w.height_min, w.height_max, (n, 5, 3)), 0.0)
+    return active, length.astype(np.float32), height.astype(np.float32)
+
+
 def reference_worlds(cfg, names, n_random: int = 0, seed: int = 11):
     """Worlds (`worlds.Worlds`) of the named reference hands then `n_random` bench hands
-    (`bench.bench_hands`), object at angle 0, no offset, the compiled size, the config's gap."""
-    from .bench import bench_hands
+    (`random_hands`), object at angle 0, no offset, the compiled size, the config's gap."""
     from .objects import palm_gap
     from .worlds import as_worlds
 
     hands = load_reference_hands()
-    a, ln, h = bench_hands(cfg, n_random, seed=seed)
+    a, ln, h = random_hands(cfg, n_random, seed=seed)
     active = np.concatenate([np.stack([hands[n].active for n in names]), a])
     length = np.concatenate([np.stack([hands[n].length for n in names]), ln])
     height = np.concatenate([np.stack([hands[n].height for n in names]), h])

@@ -19,11 +19,10 @@ import pytest
 from mujoco import mjx
 
 from mjx_gripper.backends.mujoco_c import MujocoC
-from mjx_gripper.bench import bench_hands
 from mjx_gripper.config import Config, ObjectConfig
 from mjx_gripper.fitness import HOLD, classify
 from mjx_gripper.objects import palm_gap
-from mjx_gripper.reference import load_reference_hands
+from mjx_gripper.reference import load_reference_hands, random_hands
 from mjx_gripper.samples import make_samples, with_noise
 from mjx_gripper.scene import build_hand_sensor_model
 from mjx_gripper.worlds import as_worlds
@@ -77,7 +76,7 @@ def rel_err(a, b):
 
 
 def genomes(cfg, n, seed):
-    a, ln, h = bench_hands(cfg, n, seed)
+    a, ln, h = random_hands(cfg, n, seed)
     keep = a.sum((1, 2)) > 0
     return a[keep], ln[keep], h[keep]
 
