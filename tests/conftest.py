@@ -53,7 +53,7 @@ def tiny_evaluator():
 @pytest.fixture(scope="session")
 def mjx_large_sphere():
     """The core tier's one MJX rollout: the large sphere at the full 4000 steps on the JAX
-    backend, shared by every test that sends it 8 worlds (one trace and compile per session)."""
+    backend, shared by every test that sends it 4 worlds (one trace and compile per session)."""
     from mjx_gripper.config import ObjectConfig
     from mjx_gripper.evaluation import Evaluator
 
@@ -63,11 +63,11 @@ def mjx_large_sphere():
     evaluator.close()
 
 
-# ------------------------------------------------------------ test tiers (README "Tests")
+# ------------------------------------------------------------ test tiers (README, "More commands")
 # `make test` runs the core tier: everything not marked slow (the core, the MuJoCo C backend and
 # one shared MJX compile). `pytest --all` adds the tests marked slow: MuJoCo Warp, sharding over
-# two devices, MJX inertness, the notebook and the long MJX physics checks (`make test-all` runs
-# the slow ones only; `.ci/run` runs both tiers).
+# two devices, MJX inertness, the notebook, the pictures and the long MJX physics checks
+# (`make test-all` runs the slow ones only; `.ci/run` runs both tiers).
 def pytest_addoption(parser):
     parser.addoption("--all", action="store_true",
                      help="also run the tests marked slow (the slower tier)")

@@ -113,6 +113,7 @@ def test_bench_check_writes_agreement_and_reference_classes(tmp_path, capsys):
     assert "wrote" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # two small evolutions: the slower tier
 def test_bench_evolve_times_generations_and_checks_batch_identity(tmp_path):
     status = main(["bench", "--evolve", "2:2", "--object", "sphere", "--backend", "mujoco",
                    "--steps", "200", "--set", "ga.population_size=10",

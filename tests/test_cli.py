@@ -50,11 +50,12 @@ def without_seconds(rows):
 
 @pytest.fixture(scope="module")
 def cli_run(tmp_path_factory):
-    """One 3-generation CLI run, then resumed to 5; and an uninterrupted 5-generation run."""
+    """One 3-generation CLI run, then resumed to 5 by `python -m mjx_gripper` (the entry point,
+    in a process of its own); and an uninterrupted 5-generation run."""
     root = tmp_path_factory.mktemp("cli")
     run_dir = root / "run"
-    first = cli("evolve", *TINY, "--generations", "3", "--seed", "2", "--run-dir", str(run_dir),
-                cwd=root)
+    first = cli_here("evolve", *TINY, "--generations", "3", "--seed", "2", "--run-dir",
+                     str(run_dir))
     snapshot = {p.relative_to(run_dir): p.read_bytes() for p in run_dir.rglob("*")
                 if p.is_file()}
     # no other options: the run's own config.toml is the base of a resume

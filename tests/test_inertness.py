@@ -177,6 +177,7 @@ def test_accelerations_match_reduced_model_mjx():
     assert max(errs) < TOL_MJX, max(errs)
 
 
+@pytest.mark.slow  # 96 noisy trials: the slower tier
 def test_outcome_statistics_match_reduced_model():
     """Over noisy trials (the thesis's angle and position noise), the superset and the reduced
     model give the same hold rate and mean final height."""

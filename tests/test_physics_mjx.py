@@ -1,6 +1,8 @@
 """The MJX rollout (JAX backend, here on the JAX CPU device) against the reference hands and the
-MuJoCo C backend. One compiled rollout (large sphere, 8 worlds, the full 4000 steps) serves every
-test in this module.
+MuJoCo C backend. One compiled rollout (large sphere, the 4 reference hands, the full 4000 steps:
+conftest.mjx_large_sphere) serves this module and tests/test_evolve_mjx.py, whose evolution
+also checks random hands on MJX; the slower tier (tests/test_agreement_mjx.py) compares random
+hands with MuJoCo C world by world.
 """
 
 import numpy as np
@@ -19,12 +21,12 @@ EXPECT = [HOLD, FAIL, FAIL, FAIL]
 
 @pytest.fixture(scope="module")
 def worlds():
-    return reference_worlds(CFG, NAMES, n_random=4, seed=11)
+    return reference_worlds(CFG, NAMES)  # 4 worlds: the shared compile (conftest)
 
 
 @pytest.fixture(scope="module")
 def mjx_out(worlds, mjx_large_sphere):
-    assert mjx_large_sphere.cfg == CFG and worlds.num_worlds == 8  # the shared compile
+    assert mjx_large_sphere.cfg == CFG and worlds.num_worlds == 4  # the shared compile
     return mjx_large_sphere.simulate(worlds)
 
 

@@ -30,6 +30,7 @@ def colour_shares(img: np.ndarray) -> tuple[float, float]:
     return float(red.mean()), float(yellow.mean())
 
 
+@pytest.mark.slow  # a GL process: the slower tier
 def test_render_run_writes_nontrivial_pngs(run_dir):
     written = render_run(run_dir)
     out = run_dir / "plots" / "hand.png"
