@@ -48,6 +48,10 @@ def _mjx_contacts(m, collide):
     return np.asarray(dx._impl.contact.dist), np.asarray(dx._impl.contact.pos)
 
 
+# JAX compiles of the collision routines: the slower tier (pytest --all; .ci/run runs it)
+pytestmark = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
 def contacts():
     """{engine: (dist, pos)} at the fixed pose: `c` (MuJoCo C), `fixed` (the package's

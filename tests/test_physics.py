@@ -86,7 +86,11 @@ def test_object_alone_stays_put(shape):
     np.testing.assert_allclose(np.abs(np.sum(start[:, 3:] * end[:, 3:], 1)), 1.0, atol=1e-5)
 
 
-@pytest.mark.parametrize("shape", SHAPES)
+SLOWER_TIER_SHAPES = ("box", "cylinder")  # the sphere and the capsule run in the core tier
+
+
+@pytest.mark.parametrize("shape", [
+    pytest.param(s, marks=[pytest.mark.slow] if s in SLOWER_TIER_SHAPES else []) for s in SHAPES])
 def test_random_hands_never_blow_up(shape):
     """50 random hands (0-3 blocks per finger) in the training angles: no NaN, no runaway, no
     object thrown (its speed stays below 3 m/s; the slide lifts at 0.05 m/s)."""
