@@ -148,6 +148,7 @@ def check_numbers(text: str, out: Path, profiles: list[str]) -> None:
             assert row[4 + 2 * k] == want["modal"][shape], (name, shape)
 
 
+@pytest.mark.slow  # evolves two profiles' grids: the slower tier
 def test_reproduce_runs_every_profile_and_writes_the_report(repro):
     assert repro["code"] == 0, repro["stdout"]
     out = repro["out"]
@@ -189,10 +190,12 @@ def test_reproduce_runs_every_profile_and_writes_the_report(repro):
     assert stdout.splitlines()[-1] == f"wrote {out / 'report.md'}"
 
 
+@pytest.mark.slow  # evolves two profiles' grids: the slower tier
 def test_report_numbers_equal_those_from_the_csvs(repro):
     check_numbers((repro["out"] / "report.md").read_text(), repro["out"], ["default", "strict"])
 
 
+@pytest.mark.slow  # evolves two profiles' grids: the slower tier
 def test_report_follows_the_csvs_it_is_built_from(repro, tmp_path):
     """With other outcomes written into the CSVs, the top-level report's numbers follow them
     (the report judges nothing itself)."""
@@ -222,6 +225,7 @@ def test_report_follows_the_csvs_it_is_built_from(repro, tmp_path):
     assert held  # the rewritten outcomes do hold somewhere: the check above saw non-zeros
 
 
+@pytest.mark.slow  # evolves two profiles' grids: the slower tier
 def test_report_only_rebuilds_the_same_report_without_evolving(repro):
     out = repro["out"]
     text = (out / "report.md").read_text()
