@@ -12,6 +12,7 @@ multiple of a quarter of the generation's full count (`padded_worlds`): at most 
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -219,7 +220,10 @@ def run_many(cfgs: list[Config], run_dirs: list[str | Path] | None = None, resum
     own_evaluator = evaluator is None
     evaluator = Evaluator(cfgs[0]) if own_evaluator else evaluator
     world = without_replicas(evaluator.cfg)  # any K: the same world
+    locks = contextlib.ExitStack()
     try:
+        for rd in rds:  # one writer per run directory (RunDir.lock)
+            locks.enter_context(rd.lock())
         sessions = []
         for cfg, rd in zip(cfgs, rds, strict=True):
             if any(getattr(world, s) != getattr(without_replicas(cfg), s)
@@ -239,6 +243,7 @@ def run_many(cfgs: list[Config], run_dirs: list[str | Path] | None = None, resum
         _evolve(sessions, evaluator)
         return [(s.finish(), s.rd.path) for s in sessions]
     finally:
+        locks.close()
         if own_evaluator:
             evaluator.close()
 

@@ -208,6 +208,20 @@ def test_resume_refuses_other_settings(tiny_cfg, tiny_evaluator, tmp_path):
                    evaluator=tiny_evaluator)
 
 
+def test_a_run_directory_has_one_writer(tiny_cfg, tiny_evaluator, tmp_path):
+    """While another run holds the directory, a fresh run and a resume into it are refused
+    (they would write their generations into its metrics); once it ends, it is free."""
+    _, rd = run(tiny_cfg, tmp_path / "r", tiny_evaluator)
+    rows = rd.read_metrics()
+    with rd.lock():  # stands in for a run still writing it
+        for resume, cfg in ((False, tiny_cfg), (True, with_ga(tiny_cfg, num_generations=4))):
+            with pytest.raises(RunDirError, match="another run is writing"):
+                runner.run(cfg, rd.path, resume=resume, progress=quiet, evaluator=tiny_evaluator)
+    assert without_seconds(rd.read_metrics()) == without_seconds(rows)  # nothing mixed in
+    _, rd = run(with_ga(tiny_cfg, num_generations=4), rd.path, tiny_evaluator, resume=True)
+    assert [r["generation"] for r in rd.read_metrics()] == [0, 1, 2, 3]
+
+
 def test_a_finished_run_is_replaced_by_a_fresh_one(tiny_cfg, tiny_evaluator, tmp_path):
     _, rd = run(tiny_cfg, tmp_path / "r", tiny_evaluator)
     stray = rd.best_dir / "gen_0099.json"

@@ -28,8 +28,10 @@ check a run directory before it loads jax.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime
+import fcntl
 import importlib.metadata
 import io
 import json
@@ -197,6 +199,26 @@ class RunDir:
         return self.robustness_dir / f"{scenario}.png"
 
     # ---------------------------------------------------------------- start and resume
+
+    @contextlib.contextmanager
+    def lock(self):
+        """Holds the run directory for one writer (made if missing): a second run, or a resume,
+        into a directory another run is writing gets RunDirError instead of mixing its rows in.
+
+        The lock is an flock on the directory itself (no extra file), released when the writer
+        ends, and by the OS if it is killed, so a killed run leaves no stale lock."""
+        self.path.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDONLY)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise RunDirError(f"{self.path}: another run is writing this run directory; "
+                                  "wait for it to end, or choose another --run-dir/--out"
+                                  ) from None
+            yield self
+        finally:
+            os.close(fd)  # closing the descriptor releases the lock
 
     def start(self, cfg: Config, meta: dict) -> None:
         """Prepares a fresh run: clears an earlier run's files, writes config, meta, CSV header."""
