@@ -28,7 +28,8 @@ class Evaluation(NamedTuple):
     outcome: Outcome  # fields [..., P, S]
 
 
-def _evaluation(outcome: Outcome) -> Evaluation:
+def evaluation_of(outcome: Outcome) -> Evaluation:
+    """The Evaluation of per-sample outcomes [..., P, S]: each hand's fitness is their mean."""
     return Evaluation(np.asarray(outcome.fitness, np.float32).mean(-1), outcome)
 
 
@@ -51,7 +52,7 @@ class Evaluator:
         """Fitness (mean over samples) and per-sample outcomes of every hand in every sample."""
         batch = np.shape(genomes.active)[:-2]
         out = self.simulate(layout(genomes, samples, self.cfg), pad_to)
-        return _evaluation(per_hand(out, batch, samples.num_samples))
+        return evaluation_of(per_hand(out, batch, samples.num_samples))
 
     def evaluate_many(self, populations, cfgs: list[Config],
                       pad_to: int | None = None) -> list[Evaluation]:
@@ -69,7 +70,7 @@ class Evaluator:
         results, at = [], 0
         for p, s in shapes:
             o = Outcome(*(np.asarray(x)[at:at + p * s].reshape(p, s) for x in out))
-            results.append(_evaluation(o))
+            results.append(evaluation_of(o))
             at += p * s
         return results
 

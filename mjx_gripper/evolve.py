@@ -37,7 +37,7 @@ import jax
 import numpy as np
 
 from mjx_gripper.config import Config
-from mjx_gripper.evaluation import Evaluation
+from mjx_gripper.evaluation import Evaluation, evaluation_of
 from mjx_gripper.fitness import Outcome
 from mjx_gripper.genome import Genome, describe, index, num_blocks, random_population
 from mjx_gripper.operators import next_population
@@ -137,8 +137,7 @@ def merged(source: np.ndarray, previous: Outcome | None, fresh: Evaluation | Non
         if fresh is not None:
             x[new] = np.asarray(getattr(fresh.outcome, name))
         fields.append(x)
-    outcome = Outcome(*fields)
-    return Evaluation(np.asarray(outcome.fitness, np.float32).mean(-1), outcome)
+    return evaluation_of(Outcome(*fields))
 
 
 def accept(proposal: Proposal, evaluation: Evaluation | None,

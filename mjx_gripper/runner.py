@@ -38,7 +38,6 @@ from mjx_gripper.plots import run_title, save_fitness_plot
 from mjx_gripper.samples import fitness_samples, without_replicas
 from mjx_gripper.types import Metrics
 
-SIMULATION_SECTIONS = ("world", "object", "physics", "controller", "fitness")
 BATCHED_SECTIONS = ("world", "physics", "controller", "fitness")
 
 
@@ -186,6 +185,17 @@ def batch_compatible(cfgs: list[Config]) -> None:
                              "rollout (a mesh, fixed at compile time)")
 
 
+def _check_evaluator(evaluator: Evaluator, cfg: Config, same_size: bool) -> None:
+    """ValueError unless `evaluator` simulates `cfg`'s world (any fitness.replicas: the same
+    world), object shape and, if `same_size`, object size (batched runs may differ in size)."""
+    world, own = without_replicas(evaluator.cfg), without_replicas(cfg)
+    if (any(getattr(world, s) != getattr(own, s) for s in BATCHED_SECTIONS)
+            or world.object.shape != own.object.shape
+            or (same_size and world.object != own.object)):
+        raise ValueError("the evaluator was built for another world, object, physics, "
+                         "controller or fitness config than the run's")
+
+
 def _evolve(sessions: list[RunSession], evaluator: Evaluator) -> None:
     """Steps every session to its last generation, one batched evaluation per generation."""
     while True:
@@ -219,17 +229,13 @@ def run_many(cfgs: list[Config], run_dirs: list[str | Path] | None = None, resum
     rds = [RunDir(p) for p in (run_dirs or [default_run_dir(c) for c in cfgs])]
     own_evaluator = evaluator is None
     evaluator = Evaluator(cfgs[0]) if own_evaluator else evaluator
-    world = without_replicas(evaluator.cfg)  # any K: the same world
     locks = contextlib.ExitStack()
     try:
         for rd in rds:  # one writer per run directory (RunDir.lock)
             locks.enter_context(rd.lock())
         sessions = []
         for cfg, rd in zip(cfgs, rds, strict=True):
-            if any(getattr(world, s) != getattr(without_replicas(cfg), s)
-                   for s in BATCHED_SECTIONS) or world.object.shape != cfg.object.shape:
-                raise ValueError("the evaluator was built for another world, object, physics, "
-                                 "controller or fitness config than the run's")
+            _check_evaluator(evaluator, cfg, same_size=False)
             info = checkpoint.read_info(rd.checkpoint_dir)
             go_on = resume and bool(info)
             check_run_dir(rd, cfg, go_on, info)
@@ -263,9 +269,6 @@ def run(cfg: Config, run_dir: str | Path | None = None, resume: bool = False,
     rd = RunDir(run_dir if run_dir is not None else default_run_dir(cfg))
     check_run_dir(rd, cfg, resume, checkpoint.read_info(rd.checkpoint_dir))
     if evaluator is not None:
-        world, own = without_replicas(evaluator.cfg), without_replicas(cfg)
-        if any(getattr(world, s) != getattr(own, s) for s in SIMULATION_SECTIONS):
-            raise ValueError("the evaluator was built for another world, object, physics, "
-                             "controller or fitness config than the run's")
+        _check_evaluator(evaluator, cfg, same_size=True)
     ((state, path),) = run_many([cfg], [rd.path], resume, progress, evaluator, labels=False)
     return state, path
