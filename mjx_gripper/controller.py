@@ -1,4 +1,4 @@
-"""The thesis's scripted controller (SPEC 'The script') as an array state machine.
+"""The thesis's scripted controller (docs/design.md, 'The script') as an array state machine.
 
 Decisions are taken once per control period (`controller.control_substeps` physics steps) from
 the state at its start, so the MJX rollout and the MuJoCo C backend (which applies controls

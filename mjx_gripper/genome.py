@@ -1,4 +1,4 @@
-"""The genome: a fixed-size padded hand (SPEC 'The genetic algorithm', generation 0).
+"""The genome: a fixed-size padded hand (docs/design.md, 'The genetic algorithm', generation 0).
 
 A hand has N_SLOTS = 5 slots on the palm rim, each holding a finger: a chain of at most
 MAX_DEPTH = 3 blocks. The genome stores every possible block, slot s x depth d, with an `active`
@@ -34,7 +34,7 @@ from mjx_gripper.config import Config
 from mjx_gripper.types import MAX_DEPTH, N_SLOTS, Key
 
 CM = 100.0  # metres -> centimetres (JSON form)
-INITIAL_SCALE = 0.5  # SPEC generation 0: size = min * (1 + 0.5 r), r uniform in [0, 1)
+INITIAL_SCALE = 0.5  # generation 0 (docs/design.md): size = min * (1 + 0.5 r), r uniform in [0, 1)
 
 
 @jax.tree_util.register_dataclass
@@ -84,7 +84,7 @@ def random_block_sizes(
 
 
 def random_genome(key: Key, cfg: Config) -> Genome:
-    """Generation 0 (SPEC): cfg.ga.initial_blocks blocks, each appended to a uniformly random slot.
+    """Generation 0: cfg.ga.initial_blocks blocks, each appended to a uniformly random slot.
 
     A slot whose chain is full (MAX_DEPTH blocks) is skipped: the block goes to a uniformly random
     non-full slot, which has the same distribution as redrawing among the non-full slots.

@@ -1,4 +1,4 @@
-"""Judging an evolved hand (SPEC 'Judging an evolved hand'; thesis ch. 4.1 and ch. 5).
+"""Judging an evolved hand (docs/design.md, 'Judging an evolved hand'; thesis ch. 4.1 and ch. 5).
 
 Each sample (trial) of a hand gets one outcome class, `fitness.classify`, from the thresholds in
 `[fitness]` of the config:

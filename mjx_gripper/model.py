@@ -19,7 +19,7 @@ a genome only changes:
 - the derived fields MuJoCo computes at compile time from masses and geometry
   (`body_subtreemass`, `body_invweight0`, `dof_invweight0`), recomputed here in JAX
   (`set_const`): without them contact and limit softness would belong to the superset, not to
-  the hand (NOTES-MJX.md measured 18% to 100x errors in accelerations).
+  the hand (docs/physics.md, "Prototype measurements": 18% to 100x errors in accelerations).
 
 An inactive block is parked: 1 mm cube on its hinge, mass 1e-9 kg, inertia 1e-12, no actuator
 force, contacts disabled. With the hinge armature it keeps, it neither touches anything nor

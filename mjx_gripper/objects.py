@@ -1,4 +1,5 @@
-"""The solids the hands grab (SPEC 'object', 'object sizes'): every fact about their geometry.
+"""The solids the hands grab (docs/design.md, 'The object and its sizes'): every fact about
+their geometry.
 
 Sizes and half extents, the grasp width, the lowest and highest point in a pose, the start pose
 of a sample, the palm's start gap above the object, and which shapes can change size at run
@@ -15,7 +16,7 @@ import numpy as np
 
 from .config import Config
 
-# Large object dimensions, m (ours: can-like; SPEC 'object sizes').
+# Large object dimensions, m (ours: can-like; docs/design.md, 'The object and its sizes').
 LARGE = {
     "sphere": {"radius": 0.05},
     "capsule": {"radius": 0.033, "length": 0.122},  # total length, caps included

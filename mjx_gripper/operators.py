@@ -1,4 +1,4 @@
-"""GA operators (SPEC 'The genetic algorithm': selection and variation).
+"""GA operators (docs/design.md, 'The genetic algorithm': selection and variation).
 
 Variation operators take ONE genome, `(key, genome, cfg) -> genome`, and the caller vmaps them over
 `jax.random.split(key, P)`. They are branch-free (masks, cumsum, one_hot), so they jit and vmap, and

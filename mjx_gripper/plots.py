@@ -1,4 +1,4 @@
-"""Figures (SPEC 'Figures users expect'): the fitness curve of one run, as the thesis drew it.
+"""The fitness curve of one run, as the thesis drew it (docs/design.md, 'Figures and files').
 
 The thesis's appendix graphs plot fitness against generation: the best hand of each generation,
 with the mean over seeds. For one run we draw the best of each generation, the best so far and

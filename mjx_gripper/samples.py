@@ -1,4 +1,4 @@
-"""Object poses a hand is tested in (SPEC 'samples', 'Judging an evolved hand').
+"""Object poses a hand is tested in (docs/design.md, 'Samples', 'Robustness scenarios').
 
 A sample is one placement of the object: a rotation about the world x axis (0 deg = long axis
 vertical), a horizontal offset from the palm axis, and a size scale relative to the configured

@@ -1,4 +1,4 @@
-"""Figures of the robustness scenarios (SPEC 'Figures users expect': per-angle success,
+"""Figures of the robustness scenarios (docs/design.md, 'Figures and files': per-angle success,
 success against size; thesis figs. 5.1 to 5.8), one per scenario's `tables.ScenarioResult`.
 
 Every bar is a stack of the three outcome fractions of its group's trials: held (green), lifted

@@ -1,4 +1,5 @@
-"""The superset scene (SPEC 'The world'), built with MuJoCo's model-editing API (`mujoco.MjSpec`).
+"""The superset scene (docs/design.md, 'The world'), built with MuJoCo's model-editing API
+(`mujoco.MjSpec`).
 
 One model holds everything any hand can be: ground, a static support, the palm on a vertical
 slide, all 5 slots x 3 depths = 15 hinged box blocks, and the object of one shape. A genome is
@@ -17,8 +18,8 @@ only if configured), so MJX's fixed contact count stays small (docs/physics.md).
 reference, and the impratio, are derived from ODE's slip and soft CFM (`ode.py`).
 
 The cylinder object is a convex 16-gon prism mesh: MJX's JAX backend has no cylinder-box
-collision (NOTES-MJX.md). The palm's collision proxy is a 12-gon prism mesh for the same reason;
-its visual is a true cylinder.
+collision (docs/physics.md, "Prototype measurements"). The palm's collision proxy is a 12-gon
+prism mesh for the same reason; its visual is a true cylinder.
 """
 
 from __future__ import annotations

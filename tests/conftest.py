@@ -1,4 +1,4 @@
-"""Shared test set-up (STYLE 'Testing jitted code on CPU quickly').
+"""Shared test set-up (docs/design.md, 'Code layout and conventions').
 
 JAX runs on the CPU in tests, with the persistent compilation cache on (jax_setup.py), so each
 jitted function compiles once per machine, not once per test process.

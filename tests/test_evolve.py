@@ -1,6 +1,6 @@
 """Tests of the evolution loop (evolve.py) and its checkpoints (io/checkpoint.py).
 
-STYLE 'What to assert': same seed -> identical metrics, different seed -> different; a killed then
+Asserted: same seed -> identical metrics, different seed -> different; a killed then
 resumed run equals an uninterrupted one; best-ever never decreases; unmutated elite clones keep
 their fitness; no recompile after the first generation; a short real evolution improves.
 All on the MuJoCo C backend with tiny budgets (conftest.tiny_cfg).

@@ -1,4 +1,4 @@
-"""Tests of the genome (SPEC 'The genetic algorithm', generation 0; STYLE 'The genome pytree')."""
+"""Tests of the genome (docs/design.md, 'The genetic algorithm', generation 0)."""
 
 from __future__ import annotations
 

@@ -1,15 +1,16 @@
 """Inactive blocks are inert: the superset with a genome applied behaves as a model compiled with
 only the genome's active blocks.
 
-Whole trajectories are no equality test here (the grasp is chaotic: NOTES-MJX.md), so we compare
-(1) joint accelerations at states sampled along real grasps and (2) outcome statistics over many
-noisy trials.
+Whole trajectories are no equality test here (the grasp is chaotic: docs/physics.md, "Prototype
+measurements"), so we compare (1) joint accelerations at states sampled along real grasps and
+(2) outcome statistics over many noisy trials.
 
 Tolerances. Accelerations are compared as ||a_superset - a_reduced|| / (||a_reduced|| + 1), in
 the model's units (m/s^2, rad/s^2): the +1 keeps resting states (a ~ 0) from dividing by noise.
 MuJoCo C (float64) measured median 2e-6 and at most 1.3e-4 over 3,200 states of 40 hands and all
 four shapes (the constraint solver's tolerance; parked blocks weigh 1e-9 kg), so 1e-3 is 8x above
-what we see and 100x below the error stale derived fields cause (18% median, NOTES-MJX.md).
+what we see and 100x below the error stale derived fields cause (18% median, docs/physics.md,
+"Prototype measurements").
 MJX runs in float32: 1e-2.
 """
 

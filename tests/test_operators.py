@@ -1,4 +1,4 @@
-"""Tests of the GA operators (SPEC 'The genetic algorithm'; STYLE 'The GA step').
+"""Tests of the GA operators (docs/design.md, 'The genetic algorithm').
 
 Property tests (hypothesis) run each jitted operator on arbitrary valid genomes; statistical tests
 vmap an operator over N_STAT keys in one call and compare observed rates with the configured ones

@@ -1,4 +1,4 @@
-"""A hand as a standalone MJCF file (SPEC 'Figures users expect': the best hand and its MJCF).
+"""A hand as a standalone MJCF file (docs/design.md, 'Figures and files').
 
 `scene.build_spec(cfg, hand)` builds the scene with only the genome's active blocks, at its
 sizes: the same numbers `model.hand_fields` writes into the batched superset (geom half size
