@@ -108,6 +108,7 @@ def bench_compiled(cfg: Config, num_worlds: int, name: str = DEFAULT_BENCH) -> d
         "env_steps_per_s": num_worlds * steps / run_s,
         "hand_evals_per_s": num_worlds / run_s,
         "unstable": int(np.asarray(out.unstable).sum()),
+        "overflow": int(np.asarray(out.overflow).sum()),  # of the unstable: episode.py
         "peak_bytes": _peak_memory(),  # the process's peak so far, not this size's alone
         "program_bytes": program_bytes,
     }
@@ -127,7 +128,8 @@ def bench_peer(cfg: Config, num_worlds: int, num_threads: int = 0) -> dict:
     return {"backend": peer.name, "worlds": num_worlds, "steps": steps, "run_s": run_s,
             "threads": peer.num_threads, "env_steps_per_s": num_worlds * steps / run_s,
             "hand_evals_per_s": num_worlds / run_s,
-            "unstable": int(np.asarray(out.unstable).sum())}
+            "unstable": int(np.asarray(out.unstable).sum()),
+            "overflow": int(np.asarray(out.overflow).sum())}
 
 
 def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None = None,
@@ -375,6 +377,7 @@ def run_check(cfg: Config, n_random: int = CHECK_RANDOM, num_steps: int | None =
                                      if not good]},
         "mujoco": {"threads": peer.num_threads, "s": c_s, "classes": names(ref_cls),
                    "unstable": int(np.asarray(ref.unstable).sum()),
+                   "overflow": int(np.asarray(ref.overflow).sum()),
                    "hold_rate_random": (float(np.mean(ref_cls[n_ref:] == HOLD))
                                         if n_random else None)},
         "backends": {},
@@ -411,6 +414,7 @@ def run_check(cfg: Config, n_random: int = CHECK_RANDOM, num_steps: int | None =
             "max_final_height_diff_m": float(
                 np.abs(np.asarray(o.final_height) - np.asarray(ref.final_height)).max()),
             "unstable": int(np.asarray(o.unstable).sum()),
+            "overflow": int(np.asarray(o.overflow).sum()),
             "hold_rate_random": float(np.mean(cls[n_ref:] == HOLD)) if n_random else None,
         }
         agree = ("" if not n_random else
@@ -419,7 +423,8 @@ def run_check(cfg: Config, n_random: int = CHECK_RANDOM, num_steps: int | None =
         log(f"  {name}: reference {r['classes'][:n_ref]} "
             f"({'= C' if r['reference_hands_equal'] else '!= C'}); {agree}touch dt <= "
             f"{'-' if touch is None else f'{touch:.3f}'} s, final height dz <= "
-            f"{r['max_final_height_diff_m'] * 1e3:.1f} mm, unstable {r['unstable']}; "
+            f"{r['max_final_height_diff_m'] * 1e3:.1f} mm, unstable {r['unstable']} "
+            f"(overflow {r['overflow']}); "
             f"{s:.0f} s with compile")
         _write_json(path, result)
     _write_json(path, result)
@@ -621,15 +626,26 @@ def add_arguments(p) -> None:
                    help="timing: skip batch sizes that would start after this many seconds")
 
 
+MAX_EVOLVE_RUNS = 1000  # --evolve RUNS: each is a config (and a run directory) made up front
+
+
 def options(args) -> dict:
     """The bench options checked, before jax is imported: mode ("time", "check" or "evolve"),
     object, size, steps and the mode's own; ValueError with the one line to print."""
+    from .config import INT32_MAX, show
+
     mode = "check" if args.check else "evolve" if args.evolve else "time"
     shape, size = CHECK_OBJECT if mode == "check" else ("capsule", "large")
     opts = {"mode": mode, "object": args.object or shape, "size": args.size or size,
             "steps": args.steps}
     if args.steps is not None and args.steps < 1:
         raise ValueError("--steps must be >= 1")
+    for flag, value in (("--steps", args.steps), ("--peer", args.peer),
+                        ("--random", args.random)):
+        if value is not None and value > INT32_MAX:  # a world count or step count of JAX's
+            raise ValueError(f"{flag} {show(value)}: must be <= {INT32_MAX}")
+    if args.out is not None and "\0" in args.out:  # else a traceback after the measurement
+        raise ValueError(f"--out {show(args.out)}: a path cannot hold a NUL character")
     only = {"--batches": (args.batches, "time"), "--peer": (args.peer, "time"),
             "--budget": (args.budget, "time"), "--random": (args.random, "check")}
     for flag, (value, its_mode) in only.items():
@@ -640,14 +656,16 @@ def options(args) -> dict:
         text = args.batches or ",".join(map(str, DEFAULT_BATCHES))
         try:
             batches = [int(x) for x in text.split(",") if x]
-            if not batches or min(batches) < 1:
+            if not batches or min(batches) < 1 or max(batches) > INT32_MAX:
                 raise ValueError
         except ValueError:
-            raise ValueError(f"--batches {text!r}: expected positive integers, e.g. "
-                             "400,4000,16000") from None
+            raise ValueError(f"--batches {show(text)}: expected positive integers (at most "
+                             f"{INT32_MAX}), e.g. 400,4000,16000") from None
         peer = DEFAULT_PEER if args.peer is None else args.peer
         if peer < 0:
             raise ValueError("--peer must be >= 0")
+        if args.budget is not None and not args.budget > 0:  # nan too
+            raise ValueError(f"--budget {args.budget}: must be > 0 seconds (inf: no limit)")
         opts.update(batches=tuple(batches), peer=peer, budget=args.budget,
                     steps=args.steps or DEFAULT_STEPS)
     elif mode == "check":
@@ -657,6 +675,13 @@ def options(args) -> dict:
         opts["random"] = n
     else:
         opts["runs"], opts["generations"] = parse_evolve(args.evolve)
+        if opts["runs"] > MAX_EVOLVE_RUNS or opts["generations"] > INT32_MAX:
+            raise ValueError(f"--evolve {show(args.evolve)}: at most {MAX_EVOLVE_RUNS} runs "
+                             f"and {INT32_MAX} generations")
+    if mode == "evolve":  # --backend checked here, before jax: "auto" is resolved later
+        evolve_backend(args.backend)
+    elif args.backend != "auto":
+        bench_backends(args.backend)
     return opts
 
 

@@ -15,10 +15,31 @@ A backend's loop over the `n_ctrl = num_steps // control_substeps` control perio
         (set the servo targets act.joint_target and the slide target act.slide_target, then
          step the physics control_substeps times; after each step:)
             ep = score_step(xp, ep, *measure(xp, qpos, sv.half, cfg, idx), cfg)
+        (where the backend sees them, per step or per period, the engine's reports:)
+            ep = engine_flags(xp, ep, overflow, capped)
         (touching = an active block touches the object now)
     return outcome(xp, ep, qpos, qvel, sv.half, cfg, idx)
 
 No Python control flow depends on array values, so the JAX rollout traces it as it stands.
+
+Overflow. A world is invalid, not merely unlucky, when the engine ran it on a truncated problem:
+a contact or constraint buffer overflowed (contacts or constraint rows dropped: the physics is
+silently wrong or NaN), or the solver stopped at its iteration cap, unconverged, on more than
+half of the episode's physics steps. Such a world is flagged like a blow-up (`unstable`, scored
+`fitness.unstable_fitness`) and also recorded in `Outcome.overflow`, so that it can be counted.
+What the engine reports depends on the backend (`engine_flags` is fed where a signal exists;
+docs/physics.md, "Overflowed worlds"):
+
+- MJX's JAX backend: one fixed contact slot per pair and collision function, constraint rows
+  sized from them: nothing can overflow. Its solver does not write `solver_niter` back, so the
+  iteration cap is not observed there.
+- MuJoCo Warp: the per-world overflow bitmask (`mujoco_warp` `OverflowType`): any capacity bit
+  (contacts, constraint rows, CCD, ...) is an overflow; the ITERATIONS bit, read and cleared
+  after every step, counts the steps at the cap.
+- MuJoCo C: `mujoco.rollout` stops a world at its first MuJoCo warning, which its `time` shows
+  (`backends.mujoco_c.warned_worlds`): a bad-state reset is a blow-up, any other warning (the
+  arena full: mjWARN_CONTACTFULL / mjWARN_CNSTRFULL) an overflow. The iteration cap is not
+  observed there (the rollout returns states and sensor data only).
 """
 
 from __future__ import annotations
@@ -44,7 +65,9 @@ class Episode(NamedTuple):
     prev_h: Any  # m, object height at the previous step
     max_h: Any  # m, highest object height since it appeared
     max_speed: Any  # m/s, the object's highest speed at a control step
-    unstable: Any  # bool, the state went non-finite or ran away
+    unstable: Any  # bool, the state went non-finite or ran away, or the world overflowed
+    overflow: Any  # bool, the engine reported a buffer overflow (module doc, 'Overflow')
+    capped: Any  # int32, physics steps whose solver stopped at its iteration cap unconverged
 
 
 class StartValues(NamedTuple):
@@ -68,7 +91,7 @@ def start(xp, shape=(), dtype=None) -> Episode:
     dtype = dtype or xp.float32
     zero = xp.zeros(shape, dtype)
     return Episode(ctl.initial_state(xp, shape), zero, zero, zero, zero, zero,
-                   xp.zeros(shape, bool))
+                   xp.zeros(shape, bool), xp.zeros(shape, bool), xp.zeros(shape, xp.int32))
 
 
 def start_values(xp, angle, offset, scale, gap, idx) -> StartValues:
@@ -155,10 +178,28 @@ def score_step(xp, ep: Episode, z, distance, on_ground, cfg: Config) -> Episode:
     )
 
 
+def engine_flags(xp, ep: Episode, overflow, capped) -> Episode:
+    """Records what the physics engine reported for a world's last step(s) (module doc,
+    'Overflow'): `overflow` (bool), a contact or constraint buffer overflowed; `capped` (bool or
+    int), whether (how many of) the steps' solver stopped at its iteration cap unconverged. An
+    overflowed world is unstable from now on, so it is reset like a blow-up; the iteration cap
+    is judged at the end (`outcome`)."""
+    return ep._replace(overflow=ep.overflow | overflow, unstable=ep.unstable | overflow,
+                       capped=ep.capped + xp.asarray(capped, xp.int32))
+
+
+def num_physics_steps(cfg: Config) -> int:
+    """The physics steps of an episode: whole control periods (`world.num_steps` rounded down)."""
+    n_sub = cfg.controller.control_substeps
+    return cfg.world.num_steps // n_sub * n_sub
+
+
 def outcome(xp, ep: Episode, qpos, qvel, half, cfg: Config, idx) -> Outcome:
-    """The world's Outcome from its final state (float32 / bool fields)."""
+    """The world's Outcome from its final state (float32 / bool fields). A world that overflowed,
+    or whose solver stopped at its iteration cap on more than half of the steps, is unstable."""
     z, dist, on_ground = measure(xp, qpos, half, cfg, idx)
-    unstable = ep.unstable | ~(_all_finite(xp, qpos) & _all_finite(xp, qvel))
+    overflow = ep.overflow | (2 * ep.capped > num_physics_steps(cfg))
+    unstable = ep.unstable | overflow | ~(_all_finite(xp, qpos) & _all_finite(xp, qvel))
     s = ep.script
     appeared = s.phase == ctl.CLOSE
     f32 = xp.float32
@@ -173,4 +214,5 @@ def outcome(xp, ep: Episode, qpos, qvel, half, cfg: Config, idx) -> Outcome:
         final_distance=dist.astype(f32),
         unstable=unstable,
         max_speed=ep.max_speed.astype(f32),
+        overflow=overflow,
     )

@@ -2,8 +2,9 @@
 
 The hands and samples are laid out as worlds (`worlds.layout`), simulated by the config's
 backend (`backends/`, `run.backend`: auto, mjx, warp or mujoco) and folded back into one
-Evaluation per hand: the mean fitness over the samples and the per-sample outcomes. Genomes may
-carry any leading batch shape ([P], [seeds, P]); every hand sees every sample.
+Evaluation per hand: the mean fitness over the samples (`hand_fitness`: unstable_fitness for a
+hand with an unstable sample) and the per-sample outcomes. Genomes may carry any leading batch
+shape ([P], [seeds, P]); every hand sees every sample.
 
 `pad_to`: backends that compile one program per world count (`Backend.compiles_per_size`) get
 fewer worlds padded up to this many (copies of the last, whose results are dropped), so that
@@ -24,13 +25,26 @@ from .worlds import Worlds, concat, layout, pad, per_hand, take
 
 
 class Evaluation(NamedTuple):
-    fitness: np.ndarray  # float32[..., P], mean of the samples' fitness
+    fitness: np.ndarray  # float32[..., P], mean of the samples' fitness (`hand_fitness`)
     outcome: Outcome  # fields [..., P, S]
 
 
+def hand_fitness(outcome: Outcome) -> np.ndarray:
+    """float32[..., P]: each hand's fitness, the mean of its samples' fitness [..., P, S]; a
+    hand with an unstable sample (a blow-up or an overflow, scored `fitness.unstable_fitness`)
+    takes that sample's fitness instead, however well its other samples did. A mean would let a
+    hand holding in 3 of 4 samples (~27,000 each) stay an elite with the fourth blown up; so
+    every such hand ranks below every hand whose samples all ran clean (whose fitness, thesis
+    eq. 3, goes below 0 only by the centimetres its object fell): it is no elite while its
+    generation has `ga.num_elites` clean hands, nor the best once a clean hand was seen."""
+    f = np.asarray(outcome.fitness, np.float32)
+    bad = np.asarray(outcome.unstable, bool)
+    return np.where(bad.any(-1), np.where(bad, f, np.inf).min(-1), f.mean(-1)).astype(np.float32)
+
+
 def evaluation_of(outcome: Outcome) -> Evaluation:
-    """The Evaluation of per-sample outcomes [..., P, S]: each hand's fitness is their mean."""
-    return Evaluation(np.asarray(outcome.fitness, np.float32).mean(-1), outcome)
+    """The Evaluation of per-sample outcomes [..., P, S] (`hand_fitness` per hand)."""
+    return Evaluation(hand_fitness(outcome), outcome)
 
 
 class Evaluator:

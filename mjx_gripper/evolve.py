@@ -1,5 +1,5 @@
-"""The evolution's state and its one generation step (SPEC 'The genetic algorithm'; STYLE 'The
-GA step as a pure function').
+"""The evolution's state and its one generation step (docs/design.md,
+'The genetic algorithm').
 
 A generation is two halves around one evaluation, so that the host loop (`runner.py`) can
 evaluate several runs' hands in one batched call:
@@ -12,6 +12,11 @@ evaluate several runs' hands in one batched call:
 
 `step(cfg, root, state, evaluate)` is the two composed around one evaluation; `runner.py` calls
 `propose` and `accept`, and nothing else makes a generation.
+
+Unstable samples: a hand with a blown-up or overflowed sample takes `fitness.unstable_fitness`
+as its fitness (`evaluation.hand_fitness`), so selection and the best-ever rank it below every
+hand whose samples all ran clean: it is never an elite while its generation has
+`ga.num_elites` clean hands, nor the best once a clean hand has been seen.
 
 Keys: root = jax.random.key(seed); generation g uses fold_in(root, g) (generation 0: the random
 population; g >= 1: the variation). A resumed run therefore needs only the seed and the
@@ -180,7 +185,8 @@ def generation_metrics(state: EvolutionState, seconds: float) -> Metrics:
         "mean_blocks": float(np.mean(blocks)),
         "best_blocks": int(blocks[i]),
         "seconds": float(seconds),
-        "num_unstable": int(np.sum(state.outcome.unstable)),
+        "num_unstable": int(np.sum(state.outcome.unstable)),  # overflowed samples included
+        "num_overflow": int(np.sum(state.outcome.overflow)),  # of which the engine overflowed
     }
 
 

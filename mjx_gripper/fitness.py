@@ -1,4 +1,4 @@
-"""The thesis's fitness (SPEC 'Fitness', thesis eq. 2/3) and the per-sample outcome record.
+"""The thesis's fitness (docs/design.md, 'Fitness'; eq. 2/3) and the per-sample outcome record.
 
 Accumulated every physics step from the start of Close. With I the object's height when it
 appeared, J the current height and P the previous one, all in centimetres as in the thesis:
@@ -23,7 +23,13 @@ CM = 100.0  # metres -> centimetres
 
 
 class Outcome(NamedTuple):
-    """Per-sample measurements of one rollout; every field float32/bool[..., P, S]."""
+    """Per-sample measurements of one rollout; every field float32/bool[..., P, S].
+
+    An `unstable` sample (a blow-up, or an `overflow`: a contact or constraint buffer overflowed,
+    or the solver stopped at its iteration cap on most steps) scores `fitness.unstable_fitness`,
+    and a hand with one takes that as its fitness (`evaluation.hand_fitness`), so it ranks below
+    every hand whose samples all ran clean (no elite while its generation has num_elites clean
+    hands, nor the best once a clean hand was seen)."""
 
     fitness: Any  # thesis eq. 3 summed over the steps of Close and Lift
     max_height: Any  # m, highest object centre height gain over its start
@@ -33,8 +39,9 @@ class Outcome(NamedTuple):
     lift_time: Any  # s, when the slide started to lift; -1 if never
     ground_contact_end: Any  # bool, the object touches the ground at the end
     final_distance: Any  # m, horizontal distance of the object's centre from the palm axis
-    unstable: Any  # bool, NaN or runaway state: the simulation blew up
+    unstable: Any  # bool, the simulation blew up (NaN or runaway state) or is invalid (overflow)
     max_speed: Any  # m/s, the object's highest speed at a control step (a throw shows here)
+    overflow: Any  # bool, a buffer overflowed or the solver capped (episode.py); implies unstable
 
 
 HOLD, DROP, FAIL = 2, 1, 0  # outcome classes (thesis ch. 4): grab and hold / grab then drop / fail

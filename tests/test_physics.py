@@ -49,6 +49,7 @@ def test_reference_hands(shape_size):
             # never lifted at all, not merely below the 'lifted' threshold
             assert out.max_height[i] < 0.015
     assert not out.unstable.any()
+    assert not out.overflow.any()  # no MuJoCo warning stopped a world (mujoco_c.warned_worlds)
 
 
 def test_full_hand_lifts_large_sphere_most_of_the_way():

@@ -29,6 +29,7 @@ def test_reference_hands_warp(outs):
     for name, expect, got in zip(NAMES, EXPECT, classes[:4], strict=True):
         assert got == expect, f"{name}: expected {CLASS_NAMES[expect]}, got {CLASS_NAMES[got]}"
     assert not warp.unstable.any()
+    assert not warp.overflow.any()  # MJX's contact slots and constraint_rows suffice
     assert warp.final_height[0] > CFG.controller.lift_height - 0.02
 
 

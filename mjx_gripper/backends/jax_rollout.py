@@ -1,5 +1,5 @@
 """The JAX rollout shared by the `mjx` and `warp` backends: one jit/vmap call simulates every
-world (SPEC 'time').
+world (docs/design.md, 'Time and steps').
 
 `make_rollout` returns a pure function of a `Worlds` batch. Each world gets its own model (the
 superset with its genome and object scale applied, `model.py`) through vmap over batched model
@@ -9,7 +9,10 @@ Inside a world: an outer `lax.scan` over control periods takes the script's deci
 `lax.scan` runs `control_substeps` physics steps and scores the thesis fitness after each
 (`episode.py`, the same code the MuJoCo C backend runs on numpy). No Python control flow depends
 on traced values. A world whose state goes non-finite or runs away is flagged `unstable`, reset
-to its start so the solver stays cheap, and scored `fitness.unstable_fitness`.
+to its start so the solver stays cheap, and scored `fitness.unstable_fitness`. So is a world that
+overflowed (`episode.py`, 'Overflow'): where the backend reports it (`EngineFlagsFn`: Warp's
+overflow bitmask), after every physics step; MJX's JAX backend passes none, since its fixed
+contact slots cannot overflow.
 
 Block-object touch comes from the JAX backend's contact array, or from per-block contact sensors
 under Warp (`scene.add_touch_sensors`, as MuJoCo C).
@@ -35,6 +38,10 @@ from .base import Backend
 
 # touching(model_data) -> bool: an active block touches the object (flat_active: bool[15])
 TouchFn = Callable[[mjx.Data, jax.Array], jax.Array]
+# engine_flags(data after a step) -> (data, overflow, capped): whether a contact or constraint
+# buffer has overflowed, whether this step's solver stopped at its iteration cap unconverged,
+# and the data with any per-step flag cleared (bool scalars per world, traced)
+EngineFlagsFn = Callable[[mjx.Data], tuple[mjx.Data, jax.Array, jax.Array]]
 
 
 def contact_touch(m: mjx.Model, idx: SceneIndex) -> TouchFn:
@@ -63,7 +70,8 @@ def sensor_touch(sensor_adr: np.ndarray, sensor_block: np.ndarray) -> TouchFn:
 
 def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarray,
                  touching: TouchFn, models_of: Callable | None = None,
-                 reset_fields: tuple[str, ...] | None = None, unroll: int = 1):
+                 reset_fields: tuple[str, ...] | None = None, unroll: int = 1,
+                 engine_flags: EngineFlagsFn | None = None):
     """Returns rollout(worlds, d_init=None) -> Outcome (jax arrays [W]).
 
     Args:
@@ -76,6 +84,9 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
         Warp's contact and constraint buffers are shared by all worlds, so only the state).
       unroll: physics steps per iteration of the inner loop over a control period's steps
         (`lax.scan`'s unroll; benchmarks/NOTES.md section 14).
+      engine_flags: what the engine reports after each physics step (overflow, iteration cap;
+        `episode.engine_flags`); None where it reports nothing (MJX's JAX backend: fixed contact
+        slots, nothing to overflow; its solver keeps no iteration count).
     The returned function's `d_init` is the Data template each world starts from (None:
     `mjx.make_data` of its model).
     """
@@ -103,6 +114,9 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
             d = mjx.step(model, d)
             ep = episode.score_step(jnp, ep, *episode.measure(jnp, d.qpos, sv.half, cfg, idx),
                                     cfg)
+            if engine_flags is not None:  # a static choice of the backend, not a traced value
+                d, overflow, capped = engine_flags(d)
+                ep = episode.engine_flags(jnp, ep, overflow, capped)
             return (d, ep), None
 
         def period(carry, k):

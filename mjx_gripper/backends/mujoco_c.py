@@ -13,6 +13,24 @@ here), so the robustness scenarios' size increments run on this backend.
 
 MuJoCo C runs in float64, MJX in float32: trajectories of this chaotic task differ between the
 two; outcomes over many worlds agree (tests/test_physics_mjx.py, benchmarks/agreement.py).
+
+Warnings and overflow (`episode.py`, 'Overflow'). `mujoco.rollout` clears a world's warning
+counters when it starts the world and stops stepping it at the first step after which any
+counter is set: the rest of the call's outputs repeat that step's state (python/mujoco/
+rollout.cc, `_unsafe_rollout`, "if any warnings, fill remaining outputs with current outputs";
+seen in 3.17). So a world's `time` tells, per call, what `data.warning` cannot (the rollout's
+MjData are per thread, not per world): it advanced less than `control_substeps` steps if a
+warning fired before the period's last step (`warned_worlds`). MuJoCo's checks of a bad qpos,
+qvel or qacc reset the data (`mj_resetData`: time 0) before the step ends, so a time that went
+back is such a blow-up (unstable); any other warning is an overflow: in this scene the arena's
+mjWARN_CONTACTFULL / mjWARN_CNSTRFULL (contacts or constraint rows that did not fit in the
+model's `memory`; the others, mjWARN_INERTIA and mjWARN_BADCTRL, need a singular mass matrix or
+a control beyond 1e10, which the hinges' armature and the script's targets never give). A
+warning in a period's last step is seen only if it fires again later. The solver's iteration
+cap is not observed here (the rollout returns states and sensor data, not `solver_niter`).
+MuJoCo 3.17 does not enforce the legacy `nconmax` / `njmax` sizes, and an arena too small for
+the solver's stack is a fatal error (mj_stackAlloc), not a warning: with this scene a smaller
+`memory` runs out of stack before contacts or constraint rows can fill it.
 """
 
 from __future__ import annotations
@@ -33,6 +51,19 @@ from .base import Backend
 
 MAX_HAND_MODELS = 4096  # hand models kept (a run's repeated hands reuse theirs)
 STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS  # layout: time, qpos, qvel, act, ...
+
+
+def warned_worlds(start_time, end_time, n_sub: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(overflowed, reset): bool[W] of a `mujoco.rollout` call of `n_sub` steps of `dt` from
+    `start_time` to `end_time` (the worlds' `time` before and after; module doc): a world that
+    advanced by less than the call's steps stopped at a MuJoCo warning; one whose time went back
+    was reset by MuJoCo's bad-state checks (a blow-up), any other stop is an overflow. A call
+    from time 0 (the first period, or an unstable world restarted) cannot tell the two apart:
+    its reset also reads as an overflow, which the backend ignores for unstable worlds."""
+    advance = np.asarray(end_time, np.float64) - np.asarray(start_time, np.float64)
+    stopped = advance < (n_sub - 0.5) * dt
+    reset = advance < 0.0
+    return stopped & ~reset, reset
 
 
 def restore_period(m: mujoco.MjModel, d: mujoco.MjData, record: list, period: int,
@@ -170,6 +201,11 @@ class MujocoC(Backend):
                                                  cfg, idx)
             for j in range(n_sub):
                 ep = episode.score_step(np, ep, z[:, j], dist[:, j], on_ground[:, j], cfg)
+            overflow, reset = warned_worlds(state[:, 0], out_state[:, -1, 0], n_sub,
+                                            m.opt.timestep)
+            fresh = ~ep.unstable  # an unstable world restarts from its start, time 0
+            ep = episode.engine_flags(np, ep._replace(unstable=ep.unstable | (fresh & reset)),
+                                      fresh & overflow, 0)
             if m.nsensor:  # a hand-only model of an empty hand has no touch sensors
                 touching = ((out_sensor[:, -1, sensor_adr] > 0)
                             & flat_active[:, sensor_block]).any(1)

@@ -6,6 +6,16 @@ and written into the Warp model's batched fields. Block-object touch comes from 
 sensors (`scene.add_touch_sensors`), as on MuJoCo C. Runs on the first JAX device; needs the
 warp-lang package (`pip install -e '.[warp]'`) and a CUDA GPU (Warp's CPU device works too,
 slowly).
+
+Overflow (`episode.py`, 'Overflow'). The contact buffer (naconmax, shared by all worlds of a call)
+and each world's constraint rows (njmax) are preallocated. MuJoCo Warp drops what does not fit
+and records it in the per-world bitmask `Data.overflow` (`mujoco_warp` `types.OverflowType`; set
+in `forward._next_time`: NEFC when nefc > njmax, BROADPHASE / NARROWPHASE when the batch's
+collisions or contacts exceed naconmax, the latter in every world, since which world's contacts
+were dropped is arbitrary), and the solver sets ITERATIONS when it stops at `opt.iterations`
+unconverged (`solver._solve_done`). The bits are sticky until `reset_data`, which the rollout
+never calls. `engine_flags` reads them after every step: any capacity bit is an overflow, and
+the ITERATIONS bit is cleared after each read, so that it counts the steps at the cap.
 """
 
 from __future__ import annotations
@@ -20,7 +30,7 @@ from ..config import Config
 from ..model import DERIVED_FIELDS, GENOME_FIELDS, batch_in_axes
 from ..scene import build_model, build_sensor_spec, initial_qpos, touch_sensors
 from ..worlds import Worlds
-from .jax_rollout import JaxBackend, make_rollout, sensor_touch
+from .jax_rollout import EngineFlagsFn, JaxBackend, make_rollout, sensor_touch
 
 MAX_DATA_SIZES = 4  # Warp data templates kept on the device (the last used world counts)
 
@@ -80,15 +90,36 @@ def constraint_rows(njnt: int, contacts_per_world: int) -> int:
     return 4 * contacts_per_world + 2 * njnt + 8
 
 
-def warp_model(cfg: Config, contacts_per_world: int) -> WarpModel:
-    """The Warp-side model for `cfg` (imports warp; raises ImportError without it)."""
+def warp_model(cfg: Config, contacts_per_world: int,
+               constraints_per_world: int | None = None) -> WarpModel:
+    """The Warp-side model for `cfg` (imports warp; raises ImportError without it); constraint
+    rows per world by default `constraint_rows`."""
     import warp  # a clear ImportError here rather than deep inside MJX
 
     warp.config.quiet = True  # no per-kernel load messages
     _refcount_external_streams(warp)
     mc = build_sensor_spec(cfg).compile()
+    if constraints_per_world is None:
+        constraints_per_world = constraint_rows(mc.njnt, contacts_per_world)
     return WarpModel(mc, mjx.put_model(mc, impl="warp"), contacts_per_world,
-                     constraint_rows(mc.njnt, contacts_per_world))
+                     constraints_per_world)
+
+
+def engine_flags() -> EngineFlagsFn:
+    """The rollout's per-step overflow and iteration-cap flags from MuJoCo Warp's bitmask
+    (module doc, 'Overflow'): every bit of `OverflowType.ALL` but the solver's and line
+    search's iteration caps is a capacity overflow; ITERATIONS is read, then cleared."""
+    from mujoco.mjx.third_party.mujoco_warp import OverflowType as Bit
+
+    at_cap = int(Bit.ITERATIONS)
+    capacity = int(Bit.ALL & ~(Bit.ITERATIONS | Bit.LS_ITERATIONS))
+
+    def flags(d: mjx.Data):
+        bits = d._impl.overflow
+        d = d.tree_replace({"_impl.overflow": bits & ~at_cap})
+        return d, (bits & capacity) != 0, (bits & at_cap) != 0
+
+    return flags
 
 
 def warp_data(warp: WarpModel, num_worlds: int) -> mjx.Data:
@@ -103,11 +134,16 @@ class WarpBackend(JaxBackend):
     name = "warp"
     first_run_compiles = True
 
-    def __init__(self, cfg: Config, unroll: int = 1):
+    def __init__(self, cfg: Config, unroll: int = 1, contacts_per_world: int | None = None,
+                 constraints_per_world: int | None = None):
+        """`contacts_per_world` / `constraints_per_world` override the capacity the Warp data
+        gets (default: MJX's contact slots, `constraint_rows`); tests force an overflow so."""
         m, self.idx = build_model(cfg)
         mx = mjx.put_model(m)
         try:
-            self.warp = warp_model(cfg, contact_slots(mx))
+            if contacts_per_world is None:
+                contacts_per_world = contact_slots(mx)
+            self.warp = warp_model(cfg, contacts_per_world, constraints_per_world)
         except ImportError as e:
             raise RuntimeError("the warp backend needs the warp-lang package "
                                "(pip install -e '.[warp]')") from e
@@ -123,7 +159,8 @@ class WarpBackend(JaxBackend):
         super().__init__(cfg, make_rollout(
             cfg, mx, self.idx, initial_qpos(m, cfg, self.idx),
             sensor_touch(sensor_adr, sensor_block), models_of=models_of,
-            reset_fields=("qpos", "qvel", "act", "ctrl", "qacc_warmstart"), unroll=unroll))
+            reset_fields=("qpos", "qvel", "act", "ctrl", "qacc_warmstart"), unroll=unroll,
+            engine_flags=engine_flags()))
 
     def device_args(self, worlds: Worlds) -> tuple:
         """The worlds on the first device and the Warp data template sized for them."""
