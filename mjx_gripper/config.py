@@ -1,4 +1,4 @@
-"""Typed, validated configuration (SPEC.md, all sections).
+"""Typed, validated configuration (docs/design.md, all sections).
 
 Configs are TOML files in `configs/` loaded into frozen dataclasses. `configs/default.toml` is the
 one place each default is stated, with its unit and source: the thesis's, or *ours* with a one-line
@@ -13,6 +13,9 @@ This module imports neither jax nor mujoco, so a bad value is reported before an
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
+import re
 import tomllib
 import typing
 from pathlib import Path
@@ -26,6 +29,8 @@ CONES = ("pyramidal", "elliptic")
 CONTACT_MODELS = ("coulomb", "ode_slip")
 GAP_RULES = ("width", "fixed")
 SOLVERS = ("Newton", "CG")
+INT32_MAX = 2**31 - 1  # the int fields' upper bound: JAX's default integers are 32-bit
+SEED_MAX = 2**32 - 1  # jax.random.key keeps a seed's low 32 bits: 2**32 would repeat seed 0
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 DEFAULT_CONFIG = CONFIG_DIR / "default.toml"
@@ -35,15 +40,55 @@ class ConfigError(ValueError):
     """A config field has a bad value; the message names the field and what is allowed."""
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
-    """The parsed TOML file, or ConfigError (one line) if it is missing or malformed."""
-    if not path.exists():
-        raise ConfigError(f"config file {path} does not exist")
-    with open(path, "rb") as fh:
-        try:
-            return tomllib.load(fh)
-        except tomllib.TOMLDecodeError as e:
-            raise ConfigError(f"{path}: not valid TOML ({e})") from None
+def show_name(text: Any) -> str:
+    """`text` for a one-line message: as it is if printable, else its repr (a newline or other
+    control character in a key or a path cannot break the line; an empty name or one with
+    spaces at an end shows its quotes)."""
+    text = str(text)
+    return text if text.isprintable() and text and text.strip() == text else repr(text)
+
+
+def show(value: Any, limit: int = 80) -> str:
+    """repr(value) for a one-line message, shortened to about `limit` characters; never raises
+    (an int of more than 4300 digits has no repr, a deeply nested list overflows it)."""
+    try:
+        text = repr(value)
+    except (ValueError, RecursionError):
+        return ("<an integer of more than 4300 digits>" if isinstance(value, int)
+                else f"<a {type(value).__name__}>")
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The parsed TOML file, or ConfigError (one line naming the file) if it is missing, a
+    directory, unreadable, not UTF-8 or not valid TOML."""
+    path = Path(path)
+    name = show_name(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(f"config file {name} does not exist") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{name}: is a directory, expected a TOML config file") from None
+    except PermissionError:
+        raise ConfigError(f"{name}: permission denied, cannot read the config file") from None
+    except (OSError, ValueError) as e:  # ValueError: a NUL character in the path
+        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
+        raise ConfigError(f"{name}: cannot read the config file ({show_name(reason)})") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data[:e.start].count(b"\n") + 1
+        raise ConfigError(f"{name}: not UTF-8 text (byte 0x{data[e.start]:02x} on line {line}); "
+                          "a TOML config file is UTF-8") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{name}: not valid TOML ({show_name(e)})") from None
+    except ValueError:  # tomllib's int() of a literal of more than 4300 digits
+        raise ConfigError(f"{name}: not valid TOML (an integer of more than 4300 digits)") from None
+    except RecursionError:
+        raise ConfigError(f"{name}: not valid TOML (arrays or tables nested too deeply)") from None
 
 
 def _coerce(name: str, value: Any, hint: Any) -> Any:
@@ -54,44 +99,67 @@ def _coerce(name: str, value: Any, hint: Any) -> Any:
         if isinstance(value, str):
             value = [v for v in value.replace("[", "").replace("]", "").split(",") if v.strip()]
         if not isinstance(value, list | tuple):
-            raise ConfigError(f"{name} = {value!r}: expected a list")
+            raise ConfigError(f"{name} = {show(value)}: expected a list of numbers")
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_coerce(name, v, args[0]) for v in value)
         if len(value) != len(args):
-            raise ConfigError(f"{name} = {value!r}: expected {len(args)} values")
+            raise ConfigError(f"{name} = {show(value)}: expected {len(args)} values")
         return tuple(_coerce(name, v, a) for v, a in zip(value, args, strict=True))
     if hint is bool:
         if isinstance(value, bool):
             return value
         if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
             return value.lower() in ("true", "1", "yes")
-        raise ConfigError(f"{name} = {value!r}: expected true or false")
+        raise ConfigError(f"{name} = {show(value)}: expected true or false")
     if hint is int:
-        if isinstance(value, bool):
-            raise ConfigError(f"{name} = {value!r}: expected an integer")
-        try:
-            f = float(value)
-        except (TypeError, ValueError):
-            raise ConfigError(f"{name} = {value!r}: expected an integer") from None
-        if f != int(f):
-            raise ConfigError(f"{name} = {value!r}: expected an integer")
-        return int(f)
+        return _coerce_int(name, value)
     if hint is float:
         if isinstance(value, bool):
-            raise ConfigError(f"{name} = {value!r}: expected a number")
+            raise ConfigError(f"{name} = {show(value)}: expected a number")
         try:
-            return float(value)
+            f = float(value)
+        except OverflowError:  # an int beyond float's range
+            f = math.inf
         except (TypeError, ValueError):
-            raise ConfigError(f"{name} = {value!r}: expected a number") from None
+            raise ConfigError(f"{name} = {show(value)}: expected a number") from None
+        if not math.isfinite(f):
+            raise ConfigError(f"{name} = {show(value)}: expected a finite number")
+        return f
     if hint is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{name} = {value!r}: expected a string")
+            raise ConfigError(f"{name} = {show(value)}: expected a string")
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError:  # a lone surrogate (an undecodable byte of a command line)
+            raise ConfigError(f"{name} = {show(value)}: expected UTF-8 text") from None
         return value
     raise TypeError(f"unsupported config type {hint!r} for {name}")
 
 
+def _coerce_int(name: str, value: Any) -> int:
+    """An int field's value: an int, an integral finite float, or a string of either;
+    ConfigError naming the field otherwise (its range is checked by `validate`)."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if isinstance(value, str) and _INT_LITERAL.fullmatch(value):
+        try:
+            return int(value)  # exactly: float() would round an integer of over 15 digits
+        except ValueError:  # over 4300 digits, which Python does not convert: as large
+            return (-1 if "-" in value else 1) * 10**4300  # (validate says how large it may be)
+    try:
+        f = float(value) if not isinstance(value, bool) else math.nan
+    except (TypeError, ValueError, OverflowError):
+        f = math.nan
+    if not math.isfinite(f) or f != int(f):
+        raise ConfigError(f"{name} = {show(value)}: expected an integer")
+    return int(f)
+
+
+_INT_LITERAL = re.compile(r"\s*[-+]?[0-9]+\s*")
+
+
 try:
-    _DEFAULTS = _read_toml(DEFAULT_CONFIG)
+    _DEFAULTS = read_toml(DEFAULT_CONFIG)
 except ConfigError as e:
     raise ConfigError(f"{e}: it states every config default, so mjx_gripper.config cannot load "
                       "without it") from None
@@ -121,8 +189,8 @@ def _defaults(section: str, table: dict[str, Any] | None = None):
                 raise ConfigError(f"{DEFAULT_CONFIG}: {e}") from None
         for key in values:
             if key not in hints:
-                raise ConfigError(f"{section}.{key}: in {DEFAULT_CONFIG} but no field of "
-                                  f"{cls.__name__}; expected one of {', '.join(hints)}")
+                raise ConfigError(f"{section}.{show_name(key)}: in {DEFAULT_CONFIG} but no "
+                                  f"field of {cls.__name__}; expected one of {', '.join(hints)}")
         return cls
 
     return fill
@@ -135,7 +203,7 @@ def _defaults(section: str, table: dict[str, Any] | None = None):
 @dataclasses.dataclass(frozen=True)
 @_defaults("world")
 class WorldConfig:
-    """The gripper and the world (SPEC 'The world'); SI units."""
+    """The gripper and the world (docs/design.md, 'The world'); SI units."""
 
     timestep: float
     num_steps: int  # physics steps per sample
@@ -161,7 +229,7 @@ class WorldConfig:
 @dataclasses.dataclass(frozen=True)
 @_defaults("object")
 class ObjectConfig:
-    """Which object the hands grab (SPEC 'object', 'object sizes', 'samples')."""
+    """Which object the hands grab (docs/design.md, 'The object and its sizes', 'Samples')."""
 
     shape: str
     size: str
@@ -202,7 +270,7 @@ class PhysicsConfig:
 @dataclasses.dataclass(frozen=True)
 @_defaults("controller")
 class ControllerConfig:
-    """The thesis's script (SPEC 'The script'), timed in control periods."""
+    """The thesis's script (docs/design.md, 'The script'), timed in control periods."""
 
     control_substeps: int  # physics steps per control decision
     joint_speed: float  # velocity target when opening/closing
@@ -219,7 +287,8 @@ class ControllerConfig:
 @dataclasses.dataclass(frozen=True)
 @_defaults("fitness")
 class FitnessConfig:
-    """Thesis eq. 3 and the outcome thresholds used for judging (SPEC 'Fitness', 'Judging')."""
+    """Thesis eq. 3 and the outcome thresholds used for judging (docs/design.md, 'Fitness',
+    'Judging an evolved hand')."""
 
     ground_free_bonus: float  # per step with the object off the ground
     ground_tolerance: float  # lowest point this close to z = 0 counts as touching
@@ -235,7 +304,7 @@ class FitnessConfig:
 @dataclasses.dataclass(frozen=True)
 @_defaults("ga")
 class GAConfig:
-    """The genetic algorithm (SPEC 'The genetic algorithm')."""
+    """The genetic algorithm (docs/design.md, 'The genetic algorithm')."""
 
     population_size: int
     num_generations: int
@@ -316,46 +385,60 @@ def to_toml(cfg: Config) -> str:
     return "\n".join(lines)
 
 
+_TOML_ESCAPES = {"\\": "\\\\", '"': '\\"', "\b": "\\b", "\t": "\\t", "\n": "\\n",
+                 "\f": "\\f", "\r": "\\r"}
+
+
 def _toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, str):  # a basic string: TOML forbids raw control characters in one
+        return '"' + "".join(
+            _TOML_ESCAPES.get(ch) or (f"\\u{ord(ch):04x}" if ch < " " or ch == "\x7f" else ch)
+            for ch in v) + '"'
     if isinstance(v, list):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     return repr(v)
 
 
 def _set_dotted(raw: dict, dotted: str, value: Any) -> None:
+    if not isinstance(dotted, str):
+        raise ConfigError(f"{show(dotted)}: a setting is named by a string, section.key")
     section, _, key = dotted.partition(".")
     if section not in raw or not key:
-        raise ConfigError(
-            f"{dotted}: unknown setting; sections are {', '.join(raw)} (write section.key)"
-        )
+        raise ConfigError(f"{show_name(dotted)}: unknown setting; sections are "
+                          f"{', '.join(raw)} (write section.key)")
     if key not in raw[section]:
-        raise ConfigError(
-            f"{dotted}: unknown key in [{section}]; expected one of {', '.join(raw[section])}"
-        )
+        raise ConfigError(f"{show_name(dotted)}: unknown key in [{section}]; expected one of "
+                          f"{', '.join(raw[section])}")
     raw[section][key] = value
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    """The typed fields of a config class (typing.get_type_hints, evaluated once: it was most
+    of load_config's time)."""
+    return typing.get_type_hints(cls)
 
 
 def from_dict(raw: dict[str, dict[str, Any]]) -> Config:
     """Builds and validates a Config from nested dicts; unknown keys are errors."""
     sections = {}
-    hints_cfg = typing.get_type_hints(Config)
+    hints_cfg = _hints(Config)
     for section, values in raw.items():
         if section not in hints_cfg:
-            raise ConfigError(
-                f"[{section}]: unknown section; expected one of {', '.join(hints_cfg)}"
-            )
+            raise ConfigError(f"[{show_name(section)}]: unknown section; expected one of "
+                              f"{', '.join(hints_cfg)}")
         cls = hints_cfg[section]
-        hints = typing.get_type_hints(cls)
+        hints = _hints(cls)
+        if not isinstance(values, dict):
+            raise ConfigError(f"{section} = {show(values)}: expected a [{section}] table of "
+                              f"keys, some of {', '.join(hints)}")
         kwargs = {}
         for key, value in values.items():
             if key not in hints:
-                raise ConfigError(
-                    f"{section}.{key}: unknown key; expected one of {', '.join(hints)}"
-                )
+                raise ConfigError(f"{section}.{show_name(key)}: unknown key; expected one of "
+                                  f"{', '.join(hints)}")
             kwargs[key] = _coerce(f"{section}.{key}", value, hints[key])
         sections[section] = cls(**kwargs)
     cfg = Config(**sections)
@@ -369,15 +452,47 @@ def _check(cond: bool, msg: str) -> None:
 
 
 def _choice(name: str, value: str, allowed: tuple[str, ...]) -> None:
-    _check(value in allowed, f"{name} = {value!r}: expected one of {', '.join(allowed)}")
+    _check(value in allowed, f"{name} = {show(value)}: expected one of {', '.join(allowed)}")
 
 
 def _positive(name: str, value: float) -> None:
     _check(value > 0, f"{name} = {value!r}: must be > 0")
 
 
+def _non_negative(name: str, value: float, unit: str = "") -> None:
+    _check(value >= 0, f"{name} = {value!r}: must be >= 0" + (f" ({unit})" if unit else ""))
+
+
 def _fraction(name: str, value: float) -> None:
     _check(0.0 <= value <= 1.0, f"{name} = {value!r}: must be in [0, 1]")
+
+
+# Every int field but physics.condim (one of 3, 4, 6): its range, checked first, so no later
+# check or message meets an integer of a thousand digits.
+INT_RANGES = {
+    "world.num_steps": (1, INT32_MAX),
+    "physics.iterations": (1, INT32_MAX),
+    "physics.ls_iterations": (1, INT32_MAX),
+    "controller.control_substeps": (1, INT32_MAX),
+    "fitness.replicas": (1, INT32_MAX),
+    "ga.population_size": (2, INT32_MAX),
+    "ga.num_generations": (1, INT32_MAX),
+    "ga.initial_blocks": (1, 15),
+    "run.seed": (0, SEED_MAX),
+    "run.checkpoint_every": (1, INT32_MAX),
+    "run.num_threads": (0, INT32_MAX),
+}
+INT_LIMIT_REASON = {INT32_MAX: "JAX's integers are 32-bit",
+                    SEED_MAX: "jax.random.key keeps 32 bits of a seed"}
+
+
+def _int_range(name: str, value: int, lo: int, hi: int) -> None:
+    if lo <= value <= hi:
+        return
+    if hi in INT_LIMIT_REASON:
+        bound = f">= {lo}" if value < lo else f"<= {hi} ({INT_LIMIT_REASON[hi]})"
+        raise ConfigError(f"{name} = {show(value)}: must be {bound}")
+    raise ConfigError(f"{name} = {show(value)}: must be in {lo}..{hi}")
 
 
 def validate(cfg: Config) -> None:
@@ -385,13 +500,16 @@ def validate(cfg: Config) -> None:
     w, o, p, c, f, g, r = (
         cfg.world, cfg.object, cfg.physics, cfg.controller, cfg.fitness, cfg.ga, cfg.run,
     )
+    for dotted, (lo, hi) in INT_RANGES.items():
+        section, key = dotted.split(".")
+        _int_range(dotted, getattr(getattr(cfg, section), key), lo, hi)
+    _check(p.condim in (3, 4, 6), f"physics.condim = {show(p.condim)}: expected one of 3, 4, 6")
     _choice("object.shape", o.shape, SHAPES)
     _choice("object.size", o.size, SIZES)
     _check(len(o.angles) >= 1, "object.angles: give at least one angle")
     for name in ("timestep", "palm_radius", "palm_thickness", "palm_mass", "block_width",
                  "block_mass", "length_min", "height_min", "torque", "object_mass"):
         _positive(f"world.{name}", getattr(w, name))
-    _check(w.num_steps >= 1, f"world.num_steps = {w.num_steps}: must be >= 1")
     _check(w.length_max >= w.length_min,
            f"world.length_max = {w.length_max}: must be >= world.length_min ({w.length_min})")
     _check(w.height_max >= w.height_min,
@@ -412,42 +530,33 @@ def validate(cfg: Config) -> None:
     for name in ("slip", "soft_cfm"):
         _positive(f"physics.{name}", getattr(p, name))
     for name in ("linear_damping", "angular_damping"):
-        _check(getattr(p, name) >= 0,
-               f"physics.{name} = {getattr(p, name)!r}: must be >= 0 (1/s)")
+        _non_negative(f"physics.{name}", getattr(p, name), "1/s")
     _choice("physics.solver", p.solver, SOLVERS)
-    _check(p.condim in (3, 4, 6), f"physics.condim = {p.condim}: expected one of 3, 4, 6")
-    for name in ("friction", "impratio", "tolerance"):
+    for name in ("friction", "impratio", "tolerance", "servo_kv"):
         _positive(f"physics.{name}", getattr(p, name))
-    _check(p.iterations >= 1, f"physics.iterations = {p.iterations}: must be >= 1")
-    _check(p.ls_iterations >= 1, f"physics.ls_iterations = {p.ls_iterations}: must be >= 1")
-    _check(c.control_substeps >= 1,
-           f"controller.control_substeps = {c.control_substeps}: must be >= 1")
+    # MuJoCo takes these negative without a word, and the hinges or contacts then gain energy
+    for name in ("torsional_friction", "rolling_friction", "joint_damping", "armature"):
+        _non_negative(f"physics.{name}", getattr(p, name))
     for name in ("joint_speed", "open_timeout", "lift_speed", "lift_timeout", "slide_kp"):
         _positive(f"controller.{name}", getattr(c, name))
-    _check(c.lift_delay >= 0, f"controller.lift_delay = {c.lift_delay}: must be >= 0")
+    for name in ("lift_delay", "lift_height", "slide_kv"):
+        _non_negative(f"controller.{name}", getattr(c, name))
     _positive("fitness.ground_tolerance", f.ground_tolerance)
-    _check(f.replicas >= 1, f"fitness.replicas = {f.replicas}: must be an integer >= 1")
-    _check(f.replica_angle_noise >= 0,
-           f"fitness.replica_angle_noise = {f.replica_angle_noise}: must be >= 0 (deg)")
-    _check(f.replica_offset_noise >= 0,
-           f"fitness.replica_offset_noise = {f.replica_offset_noise}: must be >= 0 (m)")
-    _check(g.population_size >= 2, f"ga.population_size = {g.population_size}: must be >= 2")
-    _check(g.num_generations >= 1, f"ga.num_generations = {g.num_generations}: must be >= 1")
+    for name in ("lifted_height", "held_height"):
+        _non_negative(f"fitness.{name}", getattr(f, name), "m")
+    _non_negative("fitness.replica_angle_noise", f.replica_angle_noise, "deg")
+    _non_negative("fitness.replica_offset_noise", f.replica_offset_noise, "m")
     _check(0 < g.elite_fraction <= 1,
            f"ga.elite_fraction = {g.elite_fraction}: must be in (0, 1]")
     _check(g.population_size % g.num_elites == 0,
            f"ga.population_size = {g.population_size}: must be a multiple of the number of "
-           f"elites ({g.num_elites} = elite_fraction {g.elite_fraction} x population)")
-    _check(1 <= g.initial_blocks <= 15,
-           f"ga.initial_blocks = {g.initial_blocks}: must be in 1..15")
+           f"elites ({g.num_elites} = ga.elite_fraction {g.elite_fraction} x population)")
     for name in ("mutation_rate", "removal_rate", "addition_rate", "copy_rate"):
         _fraction(f"ga.{name}", getattr(g, name))
     _check(g.mutation_scale >= 0, f"ga.mutation_scale = {g.mutation_scale}: must be >= 0")
     _choice("run.backend", r.backend, BACKEND_CHOICES)
-    _check(r.seed >= 0, f"run.seed = {r.seed}: must be >= 0")
-    _check(r.checkpoint_every >= 1,
-           f"run.checkpoint_every = {r.checkpoint_every}: must be >= 1")
-    _check(r.num_threads >= 0, f"run.num_threads = {r.num_threads}: must be >= 0")
+    _check("\0" not in r.out_dir,
+           f"run.out_dir = {show(r.out_dir)}: a folder name cannot hold a NUL character")
 
 
 try:  # on import: the default file has no section Config lacks, and its values are valid
@@ -474,5 +583,5 @@ def load_config(
 ) -> Config:
     """Loads `path` (default `configs/default.toml`), applies dotted overrides, validates."""
     path = Path(path) if path is not None else DEFAULT_CONFIG
-    cfg = from_dict(_read_toml(path))
+    cfg = from_dict(read_toml(path))
     return cfg.with_overrides(overrides) if overrides else cfg

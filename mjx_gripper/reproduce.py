@@ -25,7 +25,6 @@ import dataclasses
 import json
 import re
 import time
-import tomllib
 from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -38,6 +37,9 @@ from .config import (
     Config,
     ConfigError,
     parse_sets,
+    read_toml,
+    show,
+    show_name,
     to_dict,
 )
 from .io import atomic
@@ -168,16 +170,12 @@ def parse_profiles(specs: Sequence[str] | None) -> list[Profile]:
 def toml_overrides(path: str | Path) -> dict[str, Any]:
     """A TOML config file as dotted overrides ({'world.timestep': 0.0018, ...})."""
     path = Path(path)
-    if not path.exists():
-        raise ConfigError(f"config file {path} does not exist")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML ({e})") from None
+    raw = read_toml(path)  # one line naming the file if missing, a folder, unreadable, bad
     out = {}
     for section, values in raw.items():
         if not isinstance(values, dict):
-            raise ConfigError(f"{path}: {section} = {values!r}: expected a [section] table")
+            raise ConfigError(f"{show_name(path)}: {show_name(section)} = {show(values)}: "
+                              f"expected a [{show_name(section)}] table")
         out.update({f"{section}.{key}": value for key, value in values.items()})
     return out
 
@@ -319,10 +317,10 @@ def run_reproduce(profiles: Sequence[Profile], objects: Sequence[str] = SHAPES,
 def check_profile_dir(pdir: Path) -> None:
     """ProfileError unless `pdir` holds judged-or-judgeable runs (no jax import)."""
     if not pdir.is_dir():
-        raise ProfileError(f"{pdir}: no such profile directory (evolve it first, without "
-                           "--report-only)")
+        raise ProfileError(f"{show_name(pdir)}: no such profile directory (evolve it first, "
+                           "without --report-only)")
     if not any(rd.best_genome_path.exists() for rd in grid_run_dirs(pdir)):
-        raise ProfileError(f"{pdir}: no run directories (<shape>-<size>/seed-<k>/)")
+        raise ProfileError(f"{show_name(pdir)}: no run directories (<shape>-<size>/seed-<k>/)")
 
 
 # ------------------------------------------------------------------------ the numbers

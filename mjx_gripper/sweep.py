@@ -1,4 +1,4 @@
-"""Sweeps over objects, sizes and seeds (SPEC: "sweeps over seeds are driven from notebooks";
+"""Sweeps over objects, sizes and seeds (docs/design.md, 'Figures and files';
 thesis ch. 4: 4 objects x 3 sizes x 10 seeds = 120 evolved hands).
 
 `run_sweep` evolves one run directory per (object, size, seed), `<out_dir>/<shape>-<size>/
@@ -37,13 +37,16 @@ from pathlib import Path
 from typing import Any
 
 from .backends import CPU_ONLY
-from .config import SHAPES, SIZES, Config, load_config
+from .config import SEED_MAX, SHAPES, SIZES, Config, load_config, show
 from .io.run_dir import RunDir, default_run_dir, resume_mismatches
 from .objects import scales_at_run_time
 
 DEFAULT_OBJECTS = ("sphere", "capsule")
 DEFAULT_SIZES = ("medium",)
 DEFAULT_SEEDS = 2
+MAX_SEEDS = 1000  # seeds per object and size: 12,000 runs of the 4 x 3 grid; a list of
+# 10**9 seeds would fill the memory before the first run
+MAX_WORKERS = 1024  # processes of run_workers: far more than the GPUs of one host
 DEFAULT_OUT = "runs/sweep"
 # ours: a few minutes on a 2-core CPU with MuJoCo C; 2000 steps (1.8 s) leave the lift 1.4 s,
 # about 7 cm, enough for the hold/drop/fail judging (2 cm thresholds).
@@ -74,10 +77,11 @@ class SweepError(RuntimeError):
 
 
 def seed_list(seeds: int | Iterable[int]) -> list[int]:
-    """An int N means seeds 0..N-1; a sequence is taken as given."""
+    """An int N means seeds 0..N-1 (N at most MAX_SEEDS); a sequence is taken as given."""
     if isinstance(seeds, int):
-        if seeds < 1:
-            raise ValueError(f"seeds = {seeds}: must be >= 1")
+        if not 1 <= seeds <= MAX_SEEDS:
+            raise ValueError(f"seeds = {show(seeds)}: must be in 1..{MAX_SEEDS} (seeds "
+                             "0..N-1 per object and size; the thesis ran 10)")
         return list(range(seeds))
     out = [int(s) for s in seeds]
     if not out:
@@ -88,13 +92,27 @@ def seed_list(seeds: int | Iterable[int]) -> list[int]:
 def sweep_configs(objects: Sequence[str], sizes: Sequence[str], seeds: Sequence[int],
                   overrides: dict[str, Any], out_dir: Path, backend: str | None,
                   config: str | Path | None = None) -> list[Config]:
-    """The validated config of every run of the grid, object-major (no jax import)."""
+    """The validated config of every run of the grid, object-major (no jax import).
+
+    The config file is read and validated once per object and size; the other seeds of it
+    differ in run.seed only, each within its range (else load_config says why)."""
     base: dict[str, Any] = {**overrides, "run.out_dir": str(out_dir)}
     if backend is not None:
         base["run.backend"] = backend
-    return [load_config(config, {**base, "object.shape": shape, "object.size": size,
-                                 "run.seed": seed})
-            for shape in objects for size in sizes for seed in seeds]
+    out = []
+    for shape in objects:
+        for size in sizes:
+            first = None
+            for seed in seeds:
+                if first is None or not (isinstance(seed, int) and 0 <= seed <= SEED_MAX):
+                    cfg = load_config(config, {**base, "object.shape": shape,
+                                               "object.size": size, "run.seed": seed})
+                    first = first or cfg
+                else:
+                    cfg = dataclasses.replace(first, run=dataclasses.replace(first.run,
+                                                                              seed=seed))
+                out.append(cfg)
+    return out
 
 
 def run_status(run_dir: Path, cfg: Config) -> str:
