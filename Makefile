@@ -4,7 +4,9 @@
 #   make evolve                                  small CPU budget, medium sphere (about a minute)
 #   make evolve OBJECT=box SIZE=large SEED=3     any object/size/seed
 #   make evolve POPULATION=100 GENERATIONS=250               thesis scale, on a GPU
-#   make evolve ARGS="--set ga.mutation_rate=0.2 --resume"   any other `mjx-gripper evolve` option
+#   make evolve ARGS="--set ga.mutation_rate=0.2"            any other `mjx-gripper evolve` option
+#   make evolve ARGS=--resume                    continue the run (its own budget; GENERATIONS=N
+#                                                given here extends it)
 #   make test                                    the core tests (under 4 minutes on 2 cores)
 #   make test-all                                the slower tier: Warp, sharding, MJX inertness,
 #                                                the notebook, long physics checks (.ci/run runs it)
@@ -44,9 +46,17 @@ $(VENV)/.installed: pyproject.toml
 	$(VENV)/bin/python -m pip install -e '.[dev]'
 	touch $@
 
+# `make evolve ARGS=--resume` passes only the variables given on the command line (or in the
+# environment): the resumed run keeps its own budget (its config.toml) unless asked for more,
+# e.g. make evolve GENERATIONS=40 ARGS=--resume.
+RESUMING = $(filter --resume,$(ARGS))
+evolve_opt = $(if $(or $(filter-out file,$(origin $(1))),$(if $(RESUMING),,fresh)),--$(2) $($(1)))
+EVOLVE_OPTS = $(call evolve_opt,OBJECT,object) $(call evolve_opt,SIZE,size) \
+	$(call evolve_opt,SEED,seed) $(call evolve_opt,GENERATIONS,generations) \
+	$(call evolve_opt,POPULATION,population) $(call evolve_opt,BACKEND,backend)
+
 evolve: $(VENV)/.installed
-	$(VENV)/bin/mjx-gripper evolve --object $(OBJECT) --size $(SIZE) --seed $(SEED) \
-		--generations $(GENERATIONS) --population $(POPULATION) --backend $(BACKEND) $(ARGS)
+	$(VENV)/bin/mjx-gripper evolve $(strip $(EVOLVE_OPTS)) $(ARGS)
 
 test: $(VENV)/.installed
 	JAX_PLATFORMS=cpu $(VENV)/bin/pytest -q

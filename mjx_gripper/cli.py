@@ -1,4 +1,4 @@
-"""The command line (STYLE 'CLI'): `mjx-gripper <command> ...` or `python -m mjx_gripper ...`.
+"""The command line: `mjx-gripper <command> ...` or `python -m mjx_gripper ...`.
 
 Each subcommand is one function registered in COMMANDS with `@command(name, help, add_args)`;
 add a new one the same way. Every command validates its arguments and config before it imports
@@ -10,7 +10,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import errno
 import io
+import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -18,15 +20,20 @@ from typing import Any, NoReturn
 
 from mjx_gripper.backends import CHOICES as BACKEND_CHOICES
 from mjx_gripper.config import (
+    INT32_MAX,
+    SEED_MAX,
     SHAPES,
     SIZES,
     Config,
     ConfigError,
     load_config,
     parse_sets,
+    show,
+    show_name,
 )
 
 EXIT_USAGE = 2
+EXIT_FAULT = 1  # a file could not be read or written (fault_line)
 THESIS_POPULATION, THESIS_GENERATIONS, THESIS_STEPS = 100, 250, 4000
 
 
@@ -61,6 +68,9 @@ class _Parser(argparse.ArgumentParser):
     """argparse that reports an error in one line (no usage block) and exits with status 2."""
 
     def error(self, message: str) -> NoReturn:
+        # a stray word with a newline or other control character must not break the line
+        if not message.isprintable():
+            message = "".join(c if c.isprintable() else repr(c)[1:-1] for c in message)
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
 
 
@@ -69,10 +79,32 @@ def say(line: str) -> None:
     print(line, flush=True)
 
 
-def fail(prog: str, message: str) -> int:
-    """Prints one error line to stderr; returns the usage exit status."""
+def fail(prog: str, message: str, status: int = EXIT_USAGE) -> int:
+    """Prints one error line to stderr; returns `status` (default: the usage exit status)."""
     print(f"{prog}: error: {message}", file=sys.stderr)
-    return EXIT_USAGE
+    return status
+
+
+# what a user can do about an OSError, by errno
+FAULT_ADVICE = {
+    errno.ENOSPC: "the disk is full: free space, then run the command again",
+    errno.EDQUOT: "the disk quota is used up: free space, then run the command again",
+    errno.EROFS: "the location is read-only: choose another output folder",
+    errno.EACCES: "no permission: choose another output folder, or fix its permissions",
+    errno.EPERM: "no permission: choose another output folder, or fix its permissions",
+    errno.ENOENT: "no such file or folder",
+    errno.EISDIR: "is a folder, expected a file",
+    errno.ENOTDIR: "a part of the path is a file, not a folder",
+}
+
+
+def fault_line(error: OSError) -> str:
+    """One line for a failed read or write: the file, what went wrong, what to do."""
+    line = error.strerror or str(error)
+    if error.filename is not None:
+        line = f"{error.filename}: {line}"
+    advice = FAULT_ADVICE.get(error.errno)
+    return f"{line} ({advice})" if advice else line
 
 
 @contextlib.contextmanager
@@ -93,8 +125,64 @@ EVOLVE_FIELDS = {
 }
 
 
+def _refusing_no_value(base: type[argparse.Action]) -> type[argparse.Action]:
+    class Checked(base):
+        def __call__(self, parser, namespace, values, option_string=None):
+            if values == [] and self.nargs in (None, "+"):
+                parser.error(f"argument {option_string}: expected a value, not '--'")
+            super().__call__(parser, namespace, values, option_string)
+
+    return Checked
+
+
+def checked_values(p: argparse.ArgumentParser) -> None:
+    """An option of `p` given `--OPTION=--` exits with one line, as one given no value does.
+
+    argparse (Python 3.12) drops such a '--' and stores the empty list [] as the option's value,
+    bypassing its type and choices: `--config=--` reached load_config as [] (a TypeError), an
+    nargs='+' option got no value at all."""
+    store = _refusing_no_value(argparse._StoreAction)
+    p.register("action", None, store)  # add_argument without action=
+    p.register("action", "store", store)
+    p.register("action", "append", _refusing_no_value(argparse._AppendAction))
+
+
+def int_in(lo: int, hi: int) -> Callable[[str], int]:
+    """An argparse type: an integer in lo..hi, else one line saying so."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{show(text)}: expected an integer in {lo}..{hi}")
+        return value
+
+    return parse
+
+
+def finite_float(text: str) -> float:
+    """An argparse type: a finite number (not nan or inf)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{show(text)}: expected a finite number")
+    return value
+
+
+def path_arg(text: str) -> str:
+    """An argparse type: a path, which no operating system lets hold a NUL character."""
+    if "\0" in text:
+        raise argparse.ArgumentTypeError(f"{show(text)}: a path cannot hold a NUL character")
+    return text
+
+
 def add_evolve_arguments(p: argparse.ArgumentParser) -> None:
     """`evolve`'s options; each that sets a config field goes through the config's validation."""
+    checked_values(p)
     p.add_argument("--object", choices=SHAPES,
                    help="object to grab and lift (object.shape; default sphere)")
     p.add_argument("--size", choices=SIZES,
@@ -122,7 +210,7 @@ def add_evolve_arguments(p: argparse.ArgumentParser) -> None:
                         "repeatable; applied after the options above")
     p.add_argument("--out", metavar="DIR",
                    help="parent folder of run directories (run.out_dir; default runs)")
-    p.add_argument("--run-dir", metavar="DIR",
+    p.add_argument("--run-dir", metavar="DIR", type=path_arg,
                    help="run directory (default OUT/<object>-<size>/seed-<K>)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in the run directory from its checkpoint (more "
@@ -177,11 +265,16 @@ def evolve_command(args: argparse.Namespace) -> int:
         from mjx_gripper.io.run_dir import RunDir, RunDirError, check_run_dir
         from mjx_gripper.samples import training_samples
 
+    from mjx_gripper.io.atomic import check_writable
+
     rd = RunDir(run_dir)
     try:
         check_run_dir(rd, cfg, args.resume, checkpoint.read_info(rd.checkpoint_dir))
+        check_writable(rd.path)
     except RunDirError as e:
         return fail(prog, str(e))
+    except OSError as e:
+        return fail(prog, fault_line(e), EXIT_FAULT)
     evaluator = Evaluator(cfg)
     ga, num_samples = cfg.ga, training_samples(cfg).num_samples
     backend = evaluator.backend
@@ -201,6 +294,9 @@ def evolve_command(args: argparse.Namespace) -> int:
                                     evaluator=evaluator)
     except RunDirError as e:
         return fail(prog, str(e))
+    except OSError as e:  # the last checkpoint is intact (writes are atomic: io/atomic.py)
+        return fail(prog, f"{fault_line(e)}; then continue with: mjx-gripper evolve "
+                          f"--run-dir {run_dir} --resume", EXIT_FAULT)
     except KeyboardInterrupt:
         print(f"\ninterrupted; continue with: mjx-gripper evolve --run-dir {run_dir} --resume",
               file=sys.stderr)
@@ -222,12 +318,13 @@ def _run_dir_problem(run_dir: Path) -> str | None:
     rd = RunDir(run_dir)
     for path in (rd.config_path, rd.best_genome_path):
         if not path.exists():
-            return (f"{run_dir}: no {path.name}; expected a run directory "
+            return (f"{show_name(run_dir)}: no {path.name}; expected a run directory "
                     "(e.g. runs/sphere-medium/seed-0)")
     try:
         rd.read_config()
-    except ConfigError as e:
-        return f"{rd.config_path}: {e}"
+    except ConfigError as e:  # a file problem names the file already, a bad value does not
+        where = show_name(rd.config_path)
+        return str(e) if str(e).startswith(where) else f"{where}: {e}"
     return None
 
 
@@ -235,14 +332,16 @@ def add_robustness_arguments(p: argparse.ArgumentParser) -> None:
     from mjx_gripper.io.run_dir import RunDir
     from mjx_gripper.trials import DEFAULT_TRIALS, SCENARIOS
 
+    checked_values(p)
     rd = RunDir("DIR")
     p.add_argument("--run", required=True, metavar="DIR", help="run directory whose best hand "
                    f"({rd.best_genome_path}) is tested, in its config ({rd.config_path})")
-    p.add_argument("--trials", type=int, default=DEFAULT_TRIALS, metavar="N",
+    p.add_argument("--trials", type=int_in(1, INT32_MAX), default=DEFAULT_TRIALS, metavar="N",
                    help=f"trials per angle, random angles, and sizes (default {DEFAULT_TRIALS}, "
                         "the thesis's)")
     p.add_argument("--backend", choices=BACKEND_CHOICES, help="simulator (default: the run's)")
-    p.add_argument("--seed", type=int, default=0, metavar="K", help="noise seed (default 0)")
+    p.add_argument("--seed", type=int_in(0, SEED_MAX), default=0, metavar="K",
+                   help="noise seed (default 0)")
     p.add_argument("--scenarios", nargs="+", choices=SCENARIOS, default=list(SCENARIOS),
                    metavar="NAME", help=f"which scenarios (default all: {', '.join(SCENARIOS)})")
     p.add_argument("--steps", type=int, metavar="N",
@@ -269,6 +368,9 @@ def robustness_command(args: argparse.Namespace) -> int:
         except ConfigError as e:
             return fail(prog, str(e))
         overrides["world.num_steps"] = args.steps
+    from mjx_gripper.io.atomic import check_writable
+
+    check_writable(RunDir(run_dir).path)  # read-only: one line (main) before jax loads
     with quiet_imports():
         import mujoco.mjx  # noqa: F401  (see quiet_imports)
 
@@ -280,8 +382,15 @@ def robustness_command(args: argparse.Namespace) -> int:
 
 
 def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
-    from mjx_gripper.sweep import DEFAULT_BUDGET, DEFAULT_OBJECTS, DEFAULT_OUT, DEFAULT_SEEDS
+    from mjx_gripper.sweep import (
+        DEFAULT_BUDGET,
+        DEFAULT_OBJECTS,
+        DEFAULT_OUT,
+        DEFAULT_SEEDS,
+        MAX_WORKERS,
+    )
 
+    checked_values(p)
     budget = ", ".join(f"{k}={v}" for k, v in DEFAULT_BUDGET.items())
     p.add_argument("--objects", nargs="+", choices=SHAPES, default=list(DEFAULT_OBJECTS),
                    metavar="SHAPE", help=f"objects (default {' '.join(DEFAULT_OBJECTS)}; "
@@ -301,12 +410,12 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="PATH", help="base TOML config (default "
                                                     "configs/default.toml)")
     p.add_argument("--backend", choices=BACKEND_CHOICES, help="simulator (default: the config's)")
-    p.add_argument("--robustness", type=int, default=0, metavar="TRIALS",
+    p.add_argument("--robustness", type=int_in(0, INT32_MAX), default=0, metavar="TRIALS",
                    help="also run the robustness scenarios on every best hand with this many "
                         "trials (default 0: no)")
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
                    help=f"sweep directory (default {DEFAULT_OUT})")
-    p.add_argument("--workers", type=int, default=1, metavar="N",
+    p.add_argument("--workers", type=int_in(1, MAX_WORKERS), default=1, metavar="N",
                    help="evolve in N processes, one per visible NVIDIA GPU "
                         "(CUDA_VISIBLE_DEVICES), the runs balanced by worlds (default 1: this "
                         "process); more workers than GPUs share them and run slower")
@@ -357,7 +466,8 @@ def sweep_command(args: argparse.Namespace) -> int:
 
 
 def add_report_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--sweep", required=True, metavar="DIR",
+    checked_values(p)
+    p.add_argument("--sweep", required=True, metavar="DIR", type=path_arg,
                    help="sweep directory (holding <shape>-<size>/seed-<k>/ run directories)")
     p.add_argument("--backend", choices=BACKEND_CHOICES,
                    help="simulator for judging the hands (default: each run's)")
@@ -369,7 +479,10 @@ def report_command(args: argparse.Namespace) -> int:
     """`mjx-gripper report --sweep DIR`: report.write_report."""
     prog = "mjx-gripper report"
     if not Path(args.sweep).is_dir():
-        return fail(prog, f"{args.sweep}: no such directory")
+        return fail(prog, f"{show_name(args.sweep)}: no such directory")
+    from mjx_gripper.io.atomic import check_writable
+
+    check_writable(args.sweep)  # read-only: one line (main) before jax loads
     with quiet_imports():
         import mujoco.mjx  # noqa: F401  (see quiet_imports)
 
@@ -384,7 +497,9 @@ def report_command(args: argparse.Namespace) -> int:
 
 def add_reproduce_arguments(p: argparse.ArgumentParser) -> None:
     from mjx_gripper.reproduce import DEFAULT_BUDGET, DEFAULT_OUT, DEFAULT_PROFILES, DEFAULT_SEEDS
+    from mjx_gripper.sweep import MAX_WORKERS
 
+    checked_values(p)
     p.add_argument("--profile", dest="profiles", action="append", metavar="SPEC",
                    help="a column of the comparison: NAME=PATH[:KEY=VALUE,...], e.g. "
                         "fixed-gap=configs/default.toml:world.gap_rule=fixed; a bare NAME (or "
@@ -419,7 +534,7 @@ def add_reproduce_arguments(p: argparse.ArgumentParser) -> None:
                         "profile's own overrides); repeatable")
     p.add_argument("--backend", choices=BACKEND_CHOICES,
                    help="simulator of the evolution and judging (default: the configs')")
-    p.add_argument("--workers", type=int, default=1, metavar="N",
+    p.add_argument("--workers", type=int_in(1, MAX_WORKERS), default=1, metavar="N",
                    help="evolve each profile in N processes, one per visible NVIDIA GPU "
                         "(as sweep --workers; default 1)")
     p.add_argument("--report-only", action="store_true",
@@ -482,11 +597,12 @@ def reproduce_command(args: argparse.Namespace) -> int:
 def add_render_arguments(p: argparse.ArgumentParser) -> None:
     from mjx_gripper.io.run_dir import RunDir
 
+    checked_values(p)
     p.add_argument("--run", required=True, metavar="DIR", help="run directory")
-    p.add_argument("--out", metavar="PNG",
+    p.add_argument("--out", metavar="PNG", type=path_arg,
                    help=f"picture to write (default {RunDir('DIR').hand_picture_path}; the "
                         "filmstrip goes beside it as <name>_filmstrip.png)")
-    p.add_argument("--angle", type=float, metavar="DEG",
+    p.add_argument("--angle", type=finite_float, metavar="DEG",
                    help="object angle about x (default: training sample 0)")
     p.add_argument("--no-filmstrip", action="store_true", help="only the mid-grasp picture")
 
@@ -516,6 +632,7 @@ def render_command(args: argparse.Namespace) -> int:
 def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     from mjx_gripper.bench import add_arguments
 
+    checked_values(p)
     add_arguments(p)
 
 
@@ -567,4 +684,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
-    return COMMANDS[args.command].run(args)
+    from mjx_gripper.io.run_dir import RunDirError
+
+    try:
+        return COMMANDS[args.command].run(args)
+    except RunDirError as e:  # a damaged file or a busy run directory: one line, never a trace
+        return fail(f"mjx-gripper {args.command}", str(e), EXIT_FAULT)
+    except OSError as e:  # a read-only or full disk, a missing permission
+        return fail(f"mjx-gripper {args.command}", fault_line(e), EXIT_FAULT)

@@ -1,4 +1,4 @@
-"""A picture of the best hand (SPEC 'Figures users expect': "a picture of the best hand").
+"""A picture of the best hand (docs/design.md, 'Figures and files').
 
 The hand is simulated alone in MuJoCo C (the model holding only its active blocks,
 `scene.build_hand_sensor_model`, and the thesis's script, `MujocoC.simulate_models`, recording
@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from .io import atomic
 from .io.run_dir import RunDir
 
 GL_BACKENDS = ("egl", "osmesa")
@@ -54,6 +55,13 @@ def render_run(run_dir: str | Path, out: str | Path | None = None, filmstrip: bo
     run_dir = Path(run_dir)
     load_run(run_dir)  # a missing or broken run directory fails here, not in the child
     out = Path(out) if out is not None else RunDir(run_dir).hand_picture_path
+    atomic.check_writable(out.parent)  # OSError naming the folder, not a renderer's failure
+    with RunDir(run_dir).lock():  # one writer per run directory: not while the run evolves
+        return _render_in_child(run_dir, out, filmstrip, angle_deg, timeout)
+
+
+def _render_in_child(run_dir: Path, out: Path, filmstrip: bool, angle_deg: float | None,
+                     timeout: float) -> list[Path]:
     cmd = [sys.executable, "-m", "mjx_gripper.render", "--run", str(run_dir), "--out", str(out)]
     if not filmstrip:
         cmd.append("--no-filmstrip")
@@ -248,8 +256,6 @@ def _save_png(path: Path, image: np.ndarray) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from .io import atomic
-
     h, w = image.shape[:2]
     fig = Figure(figsize=(w / 100, h / 100), dpi=100)
     FigureCanvasAgg(fig)
@@ -263,8 +269,6 @@ def _save_filmstrip(path: Path, images: Sequence[np.ndarray], titles: Sequence[s
                     suptitle: str) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-
-    from .io import atomic
 
     n = len(images)
     fig = Figure(figsize=(3.2 * n, 2.9), dpi=110)

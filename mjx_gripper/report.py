@@ -1,4 +1,4 @@
-"""The report of a sweep (SPEC 'Judging an evolved hand', 'Figures users expect'; thesis ch. 4).
+"""A sweep's report (docs/design.md, 'Judging an evolved hand', 'Figures and files'; thesis ch. 4).
 
 A sweep directory holds run directories `<shape>-<size>/seed-<k>/` (sweep.py, evolve.py).
 `write_report(sweep_dir)`:
@@ -34,11 +34,11 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from .config import SHAPES, SIZES, Config, load_config
+from .config import SHAPES, SIZES, Config
 from .fitness import CLASS_NAMES
-from .genome import Genome, describe, load_json, num_blocks, stack
+from .genome import Genome, describe, num_blocks, stack
 from .io import atomic
-from .io.run_dir import RunDir, find_run_dirs
+from .io.run_dir import RunDir, find_run_dirs, grid_run_dirs
 from .judging import (
     ALL,
     CATEGORIES,
@@ -52,7 +52,7 @@ from .judging import (
 )
 from .samples import training_samples
 from .scenario_plots import SHAPE_NAMES
-from .scenarios import Evaluators, world_key
+from .scenarios import Evaluators, load_run, world_key
 from .tables import read_csv, write_csv
 from .trials import SCENARIOS, training_angles
 
@@ -92,16 +92,16 @@ class Run:
 
 
 def find_runs(sweep_dir: str | Path) -> list[Run]:
-    """Every run directory under `sweep_dir` (with its config, best hand and metrics), sorted
-    by shape, size and seed."""
+    """The run directories of a sweep: `sweep_dir/<shape>-<size>/seed-<k>/` (with a config,
+    best hand and metrics; not deeper, so a sweep inside it, e.g. `runs/sweep` in `runs`, is
+    not counted again), sorted by shape, size and seed."""
     runs = []
-    for rd in find_run_dirs(sweep_dir):
-        if not rd.config_path.exists() or not rd.metrics_path.exists():
+    for rd in grid_run_dirs(sweep_dir):
+        if not all(p.exists() for p in (rd.config_path, rd.metrics_path, rd.best_genome_path)):
             continue
-        record = rd.read_best_genome()
-        runs.append(Run(rd.path, load_config(rd.config_path), load_json(rd.best_genome_path),
-                        float(record.get("fitness", float("nan"))), rd.read_metrics(),
-                        rd.population_path.exists()))
+        cfg, genome, record = load_run(rd.path)
+        runs.append(Run(rd.path, cfg, genome, float(record.get("fitness", float("nan"))),
+                        rd.read_metrics(), rd.population_path.exists()))
     order = {s: i for i, s in enumerate(SHAPES)}
     sizes = {s: i for i, s in enumerate(SIZES)}
     return sorted(runs, key=lambda r: (order[r.shape], sizes[r.size], r.seed, str(r.path)))
@@ -142,13 +142,42 @@ def judge_runs(runs: Sequence[Run], evaluators: Evaluators) -> list[dict[str, An
     return rows  # type: ignore[return-value]
 
 
+def budget(cfg: Config) -> tuple[int, int, int, str, int]:
+    """What a run's numbers depend on besides its world: (population, generations, steps per
+    sample, backend, noisy replicas), from its config.toml (a resume that extends the run
+    updates it)."""
+    return (cfg.ga.population_size, cfg.ga.num_generations, cfg.world.num_steps,
+            cfg.run.backend, cfg.fitness.replicas)
+
+
+def budget_text(b: tuple[int, int, int, str, int]) -> str:
+    pop, gens, steps, backend, replicas = b
+    return (f"{pop} hands x {gens} generations, {steps} steps per sample, backend {backend}"
+            + (f", {replicas} noisy replicas" if replicas > 1 else ""))
+
+
+def stale_robustness(runs: Sequence[Run]) -> list[Run]:
+    """Runs whose robustness tables judged another hand than their present best (a resume
+    found a better one), or have no summary saying which hand they judged: left out."""
+    stale = []
+    for r in runs:
+        rd = RunDir(r.path)
+        if rd.robustness_dir.is_dir() and any(rd.robustness_dir.glob("*.csv")) \
+                and rd.current_robustness() is None:
+            stale.append(r)
+    return stale
+
+
 def robustness_tables(runs: Sequence[Run]) -> dict[str, list[dict[str, Any]]]:
-    """Robustness group rows of every run that has them, by scenario (columns seed added)."""
+    """Robustness group rows of every run whose robustness summary judged its present best
+    hand (RunDir.current_robustness), by scenario (columns seed added)."""
     out: dict[str, list[dict[str, Any]]] = {}
     for r in runs:
+        rd = RunDir(r.path)
+        summary = rd.current_robustness()
         for name in SCENARIOS:
-            path = RunDir(r.path).robustness_csv(name)
-            if path.exists():
+            path = rd.robustness_csv(name)
+            if summary is not None and name in summary["scenarios"] and path.exists():
                 for row in read_csv(path):
                     out.setdefault(name, []).append(
                         {**row, "trained_shape": r.shape, "trained_size": r.size,
@@ -363,23 +392,32 @@ def _count(hands, cat) -> str:
 
 
 def report_markdown(sweep_dir: Path, runs: Sequence[Run], hands: Sequence[dict[str, Any]],
-                    robustness: dict[str, list[dict[str, Any]]], figures: Sequence[str]) -> str:
-    """report.md's text."""
-    budgets = sorted({(r.cfg.ga.population_size, len(r.metrics), r.cfg.world.num_steps,
-                       r.cfg.run.backend) for r in runs})
+                    robustness: dict[str, list[dict[str, Any]]], figures: Sequence[str],
+                    stale: Sequence[Run] = ()) -> str:
+    """report.md's text (`stale`: runs whose robustness tables were left out)."""
+    budgets = sorted({budget(r.cfg) for r in runs})
     lines = [f"# Sweep report: `{sweep_dir}`", ""]
     lines.append(f"{len(runs)} evolved hands: "
                  + ", ".join(f"{size} {SHAPE_NAMES[shape]} x "
                              f"{sum((r.shape, r.size) == (shape, size) for r in runs)} seeds"
                              for shape, size in _worlds(runs)) + ".")
-    for pop, gens, steps, backend in budgets:
-        lines.append(f"- budget: {pop} hands x {gens} generations, {steps} steps per sample, "
-                     f"backend {backend} (the thesis: 100 x 250, 4000 steps)")
+    for b in budgets:
+        lines.append(f"- budget: {budget_text(b)} (the thesis: 100 x 250, 4000 steps)")
+    if len(budgets) > 1:
+        lines.append("- **Mixed budgets**: these runs did not all evolve on the same budget, so "
+                     "the shares below pool unlike runs; the table per object and size keeps "
+                     "each budget in its own rows. Per budget: " + "; ".join(
+                         f"{budget_text(b)}: " + ", ".join(
+                             str(r.path) for r in runs if budget(r.cfg) == b)
+                         for b in budgets))
+    for r in stale:
+        lines.append(f"- {r.path}: its robustness tables judged an earlier best hand; left "
+                     f"out (run `mjx-gripper robustness --run {r.path}` again)")
     unfinished = [r for r in runs if not r.finished]
     if unfinished:
         lines.append(f"- {len(unfinished)} run(s) not finished yet; their best hand so far is "
                      "judged: " + ", ".join(str(r.path) for r in unfinished))
-    small = any(p < 100 or g < 250 or s < 4000 for p, g, s, _ in budgets)
+    small = any(p < 100 or g < 250 or s < 4000 for p, g, s, *_ in budgets)
     lines += ["", "Each run's best hand is judged as in the thesis's main experiment: on its "
               "training samples (0, 45, 90, 135 deg about x; spheres 0 deg), no noise, in its "
               "own world. Per sample: hold (lifted at least `fitness.lifted_height` and still "
@@ -413,13 +451,22 @@ def report_markdown(sweep_dir: Path, runs: Sequence[Run], hands: Sequence[dict[s
     lines += ["", "## Per object and size", "",
               "| object | size | seeds | mean best fitness | mean blocks | all / some / none "
               "| mean credit |", "|---|---|---|---|---|---|---|"]
+    mixed = len(budgets) > 1
+    if mixed:
+        lines[-2:] = ["| object | size | budget | seeds | mean best fitness | mean blocks | "
+                      "all / some / none | mean credit |", "|---|---|---|---|---|---|---|---|"]
     for shape, size in _worlds(runs):
-        sel = [h for h in hands if (h["shape"], h["size"]) == (shape, size)]
-        cats = " / ".join(str(sum(h["category"] == c for h in sel)) for c in CATEGORIES)
-        lines.append(f"| {SHAPE_NAMES[shape]} | {size} | {len(sel)} | "
-                     f"{np.mean([h['fitness'] for h in sel]):.1f} | "
-                     f"{np.mean([h['num_blocks'] for h in sel]):.1f} | {cats} | "
-                     f"{np.mean([h['credit'] for h in sel]):.2f} |")
+        for b in budgets:
+            sel = [h for h, r in zip(hands, runs, strict=True)
+                   if (r.shape, r.size) == (shape, size) and budget(r.cfg) == b]
+            if not sel:
+                continue
+            cats = " / ".join(str(sum(h["category"] == c for h in sel)) for c in CATEGORIES)
+            lines.append(f"| {SHAPE_NAMES[shape]} | {size} | "
+                         + (f"{budget_text(b)} | " if mixed else "") + f"{len(sel)} | "
+                         f"{np.mean([h['fitness'] for h in sel]):.1f} | "
+                         f"{np.mean([h['num_blocks'] for h in sel]):.1f} | {cats} | "
+                         f"{np.mean([h['credit'] for h in sel]):.2f} |")
     lines += ["", "## Hands", "", "| object | size | seed | hand | fitness | samples | "
               "category |", "|---|---|---|---|---|---|---|"]
     for h in hands:
@@ -459,9 +506,11 @@ def write_report(sweep_dir: str | Path, backend: str | None = None,
     runs = find_runs(sweep_dir)
     if not runs:
         rd = RunDir("<shape>-<size>/seed-<k>")
+        deeper = sorted({str(d.path.parent.parent) for d in find_run_dirs(sweep_dir)})
+        hint = f"; sweeps found inside it: {', '.join(deeper)}" if deeper else ""
         raise FileNotFoundError(f"{sweep_dir}: no run directories ({rd.path}/ with "
                                 f"{rd.config_path.name}, {rd.best_genome_path.name}, "
-                                f"{rd.metrics_path.name})")
+                                f"{rd.metrics_path.name}){hint}")
     own = evaluators is None
     evaluators = Evaluators(backend) if own else evaluators
     try:
@@ -472,7 +521,13 @@ def write_report(sweep_dir: str | Path, backend: str | None = None,
     samples = [s for h in hands for s in h.pop("samples")]
     write_csv(sweep_dir / "hands.csv", hands, HAND_FIELDS)
     write_csv(sweep_dir / "hand_samples.csv", samples)
-    robustness = robustness_tables(runs)
+    robustness, stale = robustness_tables(runs), stale_robustness(runs)
+    for r in stale:
+        progress(f"warning: {r.path}: robustness tables of an earlier best hand; left out "
+                 "(run mjx-gripper robustness on it again)")
+    if len({budget(r.cfg) for r in runs}) > 1:
+        progress("warning: the runs differ in budget (population, generations, steps, "
+                 "backend or replicas); report.md lists which run has which")
     figures = ["fitness_curves.png", "success_breakdown.png", "blocks_by_size.png",
                "per_angle_success.png"]
     _save(fitness_curves_figure(runs), sweep_dir / figures[0])
@@ -486,7 +541,8 @@ def write_report(sweep_dir: str | Path, backend: str | None = None,
     else:
         (sweep_dir / "success_vs_size.png").unlink(missing_ok=True)  # stale from an earlier run
     path = atomic.write_text(sweep_dir / "report.md",
-                             report_markdown(sweep_dir, runs, hands, robustness, figures))
+                             report_markdown(sweep_dir, runs, hands, robustness, figures,
+                                             stale))
     held = sum(h["category"] == ALL for h in hands)
     progress(f"report {path}: {len(hands)} hands, {held} held in all samples")
     return path

@@ -1,4 +1,4 @@
-"""The thesis's five robustness scenarios, run (SPEC 'Judging an evolved hand'; thesis ch. 5).
+"""The five robustness scenarios, run (docs/design.md, 'Robustness scenarios'; thesis ch. 5).
 
 The scenarios and their trials are defined in trials.py (`SCENARIOS`, `build_trials`), their
 tables in tables.py and their figures in scenario_plots.py; this module evaluates them.
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -30,7 +31,7 @@ import numpy as np
 from .config import Config
 from .fitness import Outcome
 from .io import atomic
-from .io.run_dir import RunDir
+from .io.run_dir import RunDir, damaged_file
 from .samples import without_replicas
 from .tables import GROUP_FIELDS, TRIAL_FIELDS, ScenarioResult, tabulate, write_csv
 from .trials import DEFAULT_GROUPS, DEFAULT_TRIALS, SCENARIOS, TrialSet, build_trials
@@ -48,7 +49,7 @@ class Evaluators:
     On backends that compile one program per world count, evaluations are padded to a
     power-of-two number of trials, and to at least `min_worlds`, so the scenarios' batches share
     compiled rollouts: run_robustness sets min_worlds to its largest batch, one compile per
-    object world (STYLE 'Keeping compile time low'). Other backends run exactly the trials.
+    object world. Other backends run exactly the trials.
 
     A mesh object (the cylinder) at sizes other than its compiled one (scenario 4) runs on a
     backend that scales meshes (`Backend.scales_meshes`): the chosen one if it can, else
@@ -136,13 +137,18 @@ def run_scenario(name: str, cfg: Config, genome: Genome, evaluators: Evaluators,
 
 def load_run(run_dir: str | Path) -> tuple[Config, Genome, dict]:
     """(config, best hand, best hand's record: RunDir.read_best_genome) of a run directory."""
-    from .genome import load_json
+    from .genome import from_dict
 
     rd = RunDir(run_dir)
     for p in (rd.config_path, rd.best_genome_path):
         if not p.exists():
             raise FileNotFoundError(f"{rd.path}: no {p.name}; is it a run directory?")
-    return rd.read_config(), load_json(rd.best_genome_path), rd.read_best_genome()
+    record = rd.read_best_genome()
+    try:
+        genome = from_dict(record)
+    except (ValueError, KeyError, TypeError) as e:
+        raise damaged_file(rd.best_genome_path, e) from None
+    return rd.read_config(), genome, record
 
 
 def run_robustness(run_dir: str | Path, trials: int = DEFAULT_TRIALS,
@@ -165,8 +171,6 @@ def run_robustness(run_dir: str | Path, trials: int = DEFAULT_TRIALS,
       The summary (also written to RunDir.robustness_summary_path): per scenario its overall
       counts and rates, its groups' rows and its wall time.
     """
-    from .genome import describe, num_blocks
-
     scenarios = list(scenarios)
     for name in scenarios:
         if name not in SCENARIOS:
@@ -179,15 +183,31 @@ def run_robustness(run_dir: str | Path, trials: int = DEFAULT_TRIALS,
         cfg = cfg.with_overrides(overrides)
     if backend is not None:
         cfg = cfg.with_overrides({"run.backend": backend})
-    own = evaluators is None
-    evaluators = Evaluators() if own else evaluators
+    with rd.lock():  # one writer per run directory: not while the run evolves
+        return _run_robustness(rd, cfg, genome, record, trials, seed, scenarios, num_sizes,
+                               num_groups, progress, evaluators)
+
+
+def _run_robustness(rd: RunDir, cfg: Config, genome, record: dict, trials: int, seed: int,
+                    scenarios: list[str], num_sizes: int | None, num_groups: int,
+                    progress: Callable[[str], None],
+                    evaluators: Evaluators | None) -> dict[str, Any]:
+    from .genome import describe, num_blocks
+
+    earlier = rd.current_robustness()  # None: none, or it judged an earlier best hand
+    if earlier is None:
+        shutil.rmtree(rd.robustness_dir, ignore_errors=True)  # stale tables go
+    settings = {"trials": trials, "num_sizes": num_sizes or trials, "num_groups": num_groups,
+                "seed": seed, "num_steps": cfg.world.num_steps, "backend": cfg.run.backend}
     summary: dict[str, Any] = {
         "run_dir": str(rd.path), "shape": cfg.object.shape, "size": cfg.object.size,
         "hand": describe(genome), "num_blocks": int(num_blocks(genome)),
-        "hand_fitness": record.get("fitness"), "trials": trials,
-        "num_sizes": num_sizes or trials, "num_groups": num_groups, "seed": seed,
-        "num_steps": cfg.world.num_steps, "backend": cfg.run.backend, "scenarios": {},
+        "hand_fitness": record.get("fitness"), "best_genome": record, **settings,
+        # scenarios judged earlier on this same hand stay, each with its own settings
+        "scenarios": dict(earlier["scenarios"]) if earlier else {},
     }
+    own = evaluators is None
+    evaluators = Evaluators() if own else evaluators
     try:
         from .scenario_plots import save_scenario_figure
 
@@ -201,7 +221,10 @@ def run_robustness(run_dir: str | Path, trials: int = DEFAULT_TRIALS,
             write_csv(rd.robustness_trials_csv(name), result.trials, TRIAL_FIELDS)
             save_scenario_figure(rd.robustness_figure_path(name), result, cfg, describe(genome))
             summary["scenarios"][name] = {"overall": result.overall(), "groups": result.groups,
-                                          "seconds": result.seconds}
+                                          "seconds": result.seconds, **settings}
+            # after each scenario: an interrupted call keeps what it finished
+            atomic.write_text(rd.robustness_summary_path,
+                              json.dumps(summary, indent=2, default=_json) + "\n")
             o = result.overall()
             progress(f"{name:<16} {o['trials']:>5} trials  hold {o['success_rate']:6.1%}  "
                      f"drop {o['drop_rate']:6.1%}  fail {o['fail_rate']:6.1%}  "
@@ -209,8 +232,6 @@ def run_robustness(run_dir: str | Path, trials: int = DEFAULT_TRIALS,
     finally:
         if own:
             evaluators.close()
-    atomic.write_text(rd.robustness_summary_path,
-                      json.dumps(summary, indent=2, default=_json) + "\n")
     return summary
 
 

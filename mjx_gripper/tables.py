@@ -48,6 +48,14 @@ class ScenarioResult:
         return class_counts(np.array([codes[t["outcome"]] for t in self.trials], np.int8))
 
 
+def group_order(ts: TrialSet) -> list[str]:
+    """The groups of a TrialSet in reporting order: the order of its group columns (training
+    angles, angle bins, size groups), then any other label in first-seen order."""
+    present = dict.fromkeys(ts.group.tolist())
+    return [g for g in ts.group_columns if g in present] + [
+        g for g in present if g not in ts.group_columns]
+
+
 def tabulate(name: str, ts: TrialSet, outcome: Outcome, backend: str,
              first_trial: int = 0) -> tuple[list[dict], list[dict]]:
     """(group rows, trial rows) of one TrialSet's outcomes."""
@@ -55,7 +63,7 @@ def tabulate(name: str, ts: TrialSet, outcome: Outcome, backend: str,
     classes = classify(outcome, cfg)
     unstable = np.asarray(outcome.unstable, bool)
     groups = []
-    for label in dict.fromkeys(ts.group.tolist()):  # first-seen order
+    for label in group_order(ts):
         sel = ts.group == label
         row = {"scenario": name, "group": label, "shape": cfg.object.shape,
                "size": cfg.object.size, **class_counts(classes[sel]),
@@ -98,7 +106,14 @@ def write_csv(path: str | Path, rows: Sequence[dict[str, Any]],
 
 
 def _csv_value(v: Any) -> Any:
-    return repr(v) if isinstance(v, float) else v
+    """Floats with every digit (numpy's too: repr of an np.float64 is 'np.float64(...)')."""
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
 
 
 def read_csv(path: str | Path) -> list[dict[str, Any]]:

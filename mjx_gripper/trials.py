@@ -1,4 +1,4 @@
-"""The trial sets of the thesis's five robustness scenarios (SPEC 'Judging an evolved hand';
+"""The trial sets of the thesis's five robustness scenarios (docs/design.md, 'Robustness scenarios';
 thesis ch. 5): their names, and for each the object worlds and noisy placements to try.
 
 Every trial places the object with the thesis's noise (`samples.with_noise`): a rotation about
@@ -125,8 +125,9 @@ def random_angle_trials(cfg: Config, trials: int = DEFAULT_TRIALS,
     deg = np.rad2deg(samples.angle.astype(np.float64)) % 360.0
     lo = np.floor(deg / ANGLE_BIN_DEG) * ANGLE_BIN_DEG
     labels = np.array([f"{a:03.0f}-{a + ANGLE_BIN_DEG:03.0f}" for a in lo])
-    extra = {f"{a:03.0f}-{a + ANGLE_BIN_DEG:03.0f}": {"angle_lo": a, "angle_hi": a + ANGLE_BIN_DEG}
-             for a in np.arange(0.0, 360.0, ANGLE_BIN_DEG)}
+    extra = {f"{a:03.0f}-{a + ANGLE_BIN_DEG:03.0f}": {"angle_lo": float(a),
+                                                      "angle_hi": float(a + ANGLE_BIN_DEG)}
+             for a in np.arange(0.0, 360.0, ANGLE_BIN_DEG)}  # in angle order: the rows' order
     return [TrialSet(cfg, samples, labels, {}, extra)]
 
 

@@ -1,4 +1,5 @@
-"""Checkpoints of an evolution (STYLE 'Run directory'): `checkpoint/state.npz` + `state.json`.
+"""Checkpoints of an evolution (docs/design.md, 'Figures and files'): `checkpoint/state.npz` +
+`state.json`.
 
 `state.npz` holds the whole EvolutionState (population, fitness, per-sample outcomes, best-ever
 hand and fitness, generation) as numpy arrays; it is all a resume needs besides the config, since
@@ -7,7 +8,8 @@ number of generations, seed, backend, sizes, best fitness, the npz's SHA-256).
 
 Both are written atomically, the npz first. A kill between the two renames leaves a complete new
 npz beside the previous sidecar; `load` takes the generation from the npz itself, so it is never
-fooled, and the next save rewrites the sidecar.
+fooled, and the next save rewrites the sidecar. A damaged or partial file (a copy cut short, a
+disk error) is a `RunDirError` naming it, never a raw zip, pickle or JSON error.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -24,10 +27,23 @@ import numpy as np
 from mjx_gripper.fitness import Outcome
 from mjx_gripper.genome import Genome
 from mjx_gripper.io import atomic
+from mjx_gripper.io.run_dir import RunDirError
 
 STATE_FILE = "state.npz"
 INFO_FILE = "state.json"
 FORMAT_VERSION = 1
+ADDED_OUTCOME_FLAGS = ("overflow",)  # Outcome flags newer than format 1's first checkpoints
+# What reading a damaged npz or sidecar raises (zip, npy header, missing array, JSON, I/O).
+_DAMAGE = (OSError, ValueError, KeyError, EOFError, TypeError, zipfile.BadZipFile)
+
+
+def damaged(path: Path, error: BaseException) -> RunDirError:
+    """The one line for a checkpoint file that cannot be read."""
+    reason = (str(error).strip().splitlines() or [type(error).__name__])[0]
+    run = path.parent.parent
+    return RunDirError(f"{path}: damaged checkpoint ({type(error).__name__}: {reason}); the run "
+                       f"cannot continue from it: delete {run} (or choose another "
+                       "--run-dir/--out) to start afresh, or restore the file from a copy")
 
 
 def _genome_arrays(prefix: str, g: Genome) -> dict[str, np.ndarray]:
@@ -40,6 +56,15 @@ def _genome(arrays: Any, prefix: str) -> Genome:
     return Genome(active=jnp.asarray(arrays[f"{prefix}_active"]),
                   length=jnp.asarray(arrays[f"{prefix}_length"]),
                   height=jnp.asarray(arrays[f"{prefix}_height"]))
+
+
+def _outcome_field(arrays: Any, name: str) -> np.ndarray:
+    """One Outcome field of the npz; a flag added to Outcome since the checkpoint was written
+    (ADDED_OUTCOME_FLAGS) reads as False everywhere."""
+    key = f"outcome_{name}"
+    if key not in arrays.files and name in ADDED_OUTCOME_FLAGS:
+        return np.zeros(np.shape(arrays["outcome_unstable"]), bool)
+    return np.array(arrays[key])
 
 
 def state_arrays(state) -> dict[str, np.ndarray]:
@@ -81,9 +106,17 @@ def read_info(directory: str | Path) -> dict[str, Any] | None:
     directory = Path(directory)
     if not (directory / STATE_FILE).exists() or not (directory / INFO_FILE).exists():
         return None
-    info = json.loads((directory / INFO_FILE).read_text())
-    with np.load(directory / STATE_FILE) as arrays:  # the npz is the truth (see module doc)
-        info["generation"] = int(arrays["generation"])
+    try:
+        info = json.loads((directory / INFO_FILE).read_text())
+        if not isinstance(info, dict) or not isinstance(info.get("num_generations", 0), int):
+            raise ValueError("not a checkpoint sidecar")
+    except _DAMAGE as e:
+        raise damaged(directory / INFO_FILE, e) from None
+    try:
+        with np.load(directory / STATE_FILE) as arrays:  # the npz is the truth (module doc)
+            info["generation"] = int(arrays["generation"])
+    except _DAMAGE as e:
+        raise damaged(directory / STATE_FILE, e) from None
     return info
 
 
@@ -95,19 +128,23 @@ def load(directory: str | Path):
     path = directory / STATE_FILE
     if not path.exists():
         raise FileNotFoundError(f"no checkpoint at {path}")
-    with np.load(path) as arrays:
-        version = int(arrays["format_version"])
-        if version != FORMAT_VERSION:
-            raise ValueError(f"{path}: checkpoint format {version}, expected {FORMAT_VERSION}")
-        outcome = Outcome(**{name: np.array(arrays[f"outcome_{name}"])
-                             for name in Outcome._fields})
-        state = EvolutionState(
-            population=_genome(arrays, "population"),
-            fitness=np.array(arrays["fitness"]),
-            outcome=outcome,
-            best=_genome(arrays, "best"),
-            best_fitness=np.array(arrays["best_fitness"]),
-            generation=int(arrays["generation"]),
-        )
+    try:
+        with np.load(path) as arrays:
+            version = int(arrays["format_version"])
+            if version != FORMAT_VERSION:
+                raise RunDirError(f"{path}: checkpoint format {version}, this version reads "
+                                  f"format {FORMAT_VERSION}")
+            outcome = Outcome(**{name: _outcome_field(arrays, name)
+                                 for name in Outcome._fields})
+            state = EvolutionState(
+                population=_genome(arrays, "population"),
+                fitness=np.array(arrays["fitness"]),
+                outcome=outcome,
+                best=_genome(arrays, "best"),
+                best_fitness=np.array(arrays["best_fitness"]),
+                generation=int(arrays["generation"]),
+            )
+    except _DAMAGE as e:
+        raise damaged(path, e) from None
     info = read_info(directory) or {}
     return state, info

@@ -1,4 +1,4 @@
-"""The run directory (STYLE 'Run directory'; SPEC 'Figures users expect'): what a run leaves.
+"""The run directory (docs/design.md, 'Figures and files'): what a run leaves.
 
     runs/<shape>-<size>/seed-<k>/
       config.toml          the resolved config (config.to_toml)
@@ -46,9 +46,10 @@ from mjx_gripper.io import atomic
 
 METRIC_FIELDS = (
     "generation", "best", "mean", "median", "best_ever", "mean_blocks", "best_blocks",
-    "seconds", "num_unstable",
+    "seconds", "num_unstable", "num_overflow",
 )
-INT_FIELDS = ("generation", "best_blocks", "num_unstable")
+INT_FIELDS = ("generation", "best_blocks", "num_unstable", "num_overflow")
+ADDED_FIELDS = ("num_overflow",)  # absent from older runs' metrics.csv: read as 0
 # Settings a resumed run may change: they do not alter the evolution's numbers.
 RESUMABLE_KEYS = ("ga.num_generations", "run.checkpoint_every", "run.num_threads",
                   "run.out_dir", "run.backend", "run.reuse_fitness")
@@ -221,11 +222,13 @@ class RunDir:
             os.close(fd)  # closing the descriptor releases the lock
 
     def start(self, cfg: Config, meta: dict) -> None:
-        """Prepares a fresh run: clears an earlier run's files, writes config, meta, CSV header."""
+        """Prepares a fresh run: clears every file of an earlier run in this directory, its
+        derived results too (robustness tables, pictures: they judged another hand), then
+        writes config, meta, CSV header."""
         for path in (self.config_path, self.meta_path, self.metrics_path, self.best_genome_path,
                      self.population_path, self.hand_xml_path):
             path.unlink(missing_ok=True)
-        for path in (self.best_dir, self.plots_dir, self.checkpoint_dir):
+        for path in (self.best_dir, self.plots_dir, self.checkpoint_dir, self.robustness_dir):
             shutil.rmtree(path, ignore_errors=True)
         self.path.mkdir(parents=True, exist_ok=True)
         atomic.remove_stale_temps(self.path)
@@ -264,12 +267,25 @@ class RunDir:
         atomic.write_text(self.meta_path, json.dumps(meta, indent=2) + "\n")
 
     def read_meta(self) -> dict:
-        """The run's meta.json."""
-        return json.loads(self.meta_path.read_text())
+        """The run's meta.json (RunDirError if it is damaged)."""
+        return read_json(self.meta_path)
 
     def read_best_genome(self) -> dict:
         """best_genome.json's record: the best hand (genome.to_dict), fitness, generation."""
-        return json.loads(self.best_genome_path.read_text())
+        return read_json(self.best_genome_path)
+
+    def read_robustness_summary(self) -> dict | None:
+        """robustness/summary.json, or None if there is none."""
+        path = self.robustness_summary_path
+        return read_json(path) if path.exists() else None
+
+    def current_robustness(self) -> dict | None:
+        """The robustness summary if it judged the run's present best hand, else None: a
+        resumed run may have found a better hand since (its tables are then stale)."""
+        summary = self.read_robustness_summary()
+        if summary is None or not self.best_genome_path.exists():
+            return None
+        return summary if same_hand(summary, self.read_best_genome()) else None
 
     # ---------------------------------------------------------------------- metrics
 
@@ -292,16 +308,19 @@ class RunDir:
         atomic.write_text(self.metrics_path, buf.getvalue())
 
     def read_metrics(self) -> list[dict[str, Any]]:
-        """The rows of metrics.csv (an unfinished last line, from a kill mid-append, dropped)."""
+        """The rows of metrics.csv (an unfinished last line, from a kill mid-append, dropped;
+        columns added since a run was written read as 0). RunDirError if it is damaged."""
         if not self.metrics_path.exists():
             return []
-        text = self.metrics_path.read_text()
-        if text and not text.endswith("\n"):
-            text = text[: text.rfind("\n") + 1]
-        rows = []
-        for raw in csv.DictReader(io.StringIO(text)):
-            rows.append({k: int(raw[k]) if k in INT_FIELDS else float(raw[k])
-                         for k in METRIC_FIELDS})
+        try:
+            text = self.metrics_path.read_text()
+            if text and not text.endswith("\n"):
+                text = text[: text.rfind("\n") + 1]
+            rows = []
+            for raw in csv.DictReader(io.StringIO(text)):
+                rows.append({k: _metric_value(k, raw.get(k)) for k in METRIC_FIELDS})
+        except (ValueError, TypeError, UnicodeDecodeError, csv.Error) as e:
+            raise damaged_file(self.metrics_path, e) from None
         return rows
 
     # ------------------------------------------------------------------ hands, files
@@ -327,6 +346,43 @@ class RunDir:
         atomic.write_text(self.hand_xml_path, xml)
 
 
+def _metric_value(name: str, text: str | None) -> int | float:
+    if text is None and name in ADDED_FIELDS:
+        return 0
+    if text is None:
+        raise ValueError(f"no {name} column")
+    return int(text) if name in INT_FIELDS else float(text)
+
+
+def damaged_file(path: Path, error: BaseException) -> RunDirError:
+    """The one line for a run-directory file that cannot be read."""
+    reason = (str(error).strip().splitlines() or [type(error).__name__])[0]
+    return RunDirError(f"{path}: damaged ({type(error).__name__}: {reason}); restore it "
+                       "from a copy, or delete the run directory and run it again")
+
+
+def read_json(path: Path) -> dict:
+    """A JSON object from a run-directory file (RunDirError naming it if it is damaged)."""
+    try:
+        data = json.loads(Path(path).read_text())
+        if not isinstance(data, dict):
+            raise ValueError(f"expected a JSON object, found {type(data).__name__}")
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError, UnicodeDecodeError) as e:
+        raise damaged_file(Path(path), e) from None
+    return data
+
+
+def same_hand(summary: dict, best: dict) -> bool:
+    """Whether a robustness summary judged the hand of this best_genome.json record."""
+    if "best_genome" in summary:
+        return summary["best_genome"] == best
+    # Written before summaries held the hand: the best hand only changes when the best fitness
+    # rises, so an equal fitness is the same hand.
+    return summary.get("hand_fitness") == best.get("fitness")
+
+
 def check_run_dir(run_dir: RunDir, cfg: Config, resume: bool,
                   checkpoint: dict | None) -> None:
     """Raises RunDirError unless `run_dir` can be used as asked (fresh run or resume).
@@ -336,7 +392,7 @@ def check_run_dir(run_dir: RunDir, cfg: Config, resume: bool,
     """
     if not resume:
         if checkpoint is not None:
-            done, total = checkpoint["generation"] + 1, checkpoint["num_generations"]
+            done, total = checkpoint["generation"] + 1, checkpoint.get("num_generations", 0)
             if done < total:
                 raise RunDirError(
                     f"{run_dir.path} holds an unfinished run ({done} of {total} generations): "
