@@ -269,6 +269,7 @@ def evolve_command(args: argparse.Namespace) -> int:
 
     rd = RunDir(run_dir)
     try:
+        rd.check_unlocked()
         check_run_dir(rd, cfg, args.resume, checkpoint.read_info(rd.checkpoint_dir))
         check_writable(rd.path)
     except RunDirError as e:

@@ -79,6 +79,15 @@ def fake_robustness(rd: RunDir) -> None:
 
 # ------------------------------------------------------------ 1. one writer per directory
 
+def test_a_second_evolve_hears_of_the_writer_first(finished_run, tmp_path):
+    rd = _copy(finished_run, tmp_path / "run")
+    with rd.lock():
+        for extra in ([], ["--resume", "--generations", "3"]):
+            code, _, err = cli_here("evolve", *TINY, "--generations", "2", "--run-dir",
+                                    str(rd.path), *extra)
+            assert code == 2 and "another run is writing" in one_line(err)
+
+
 def test_robustness_and_render_refuse_a_directory_another_writer_holds(tmp_path):
     from mjx_gripper.render import render_run
     from mjx_gripper.scenarios import run_robustness
@@ -169,6 +178,7 @@ def test_a_damaged_checkpoint_is_one_line_naming_it(finished_run, tmp_path, dama
     line = one_line(err)
     assert code != 0
     assert str(path) in line and "damaged checkpoint" in line and "delete" in line
+    assert "pickle" not in line  # np.load's advice to load it unsafely misleads
 
 
 @pytest.mark.parametrize("name", ["meta.json", "metrics.csv", "best_genome.json"])
@@ -194,7 +204,7 @@ def test_a_full_disk_mid_run_is_one_line_and_keeps_the_last_checkpoint(tmp_path,
         if calls.count(checkpoint.STATE_FILE) == 2 and Path(path).name == checkpoint.STATE_FILE:
             def half(fh):
                 fh.write(data[: len(data) // 2])
-                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))  # as a write: no name
             return atomic.write_with(path, half)
         return real(path, data)
 
@@ -203,6 +213,7 @@ def test_a_full_disk_mid_run_is_one_line_and_keeps_the_last_checkpoint(tmp_path,
     line = one_line(err)
     assert code == 1
     assert "No space left on device" in line and "disk is full" in line and "--resume" in line
+    assert str(rd.checkpoint_dir / checkpoint.STATE_FILE) in line
     assert not list(rd.checkpoint_dir.glob(atomic.TMP_PREFIX + "*"))  # no half file left
     state, _ = checkpoint.load(rd.checkpoint_dir)  # the last good one, intact
     assert state.generation == 0

@@ -37,11 +37,14 @@ ADDED_OUTCOME_FLAGS = ("overflow",)  # Outcome flags newer than format 1's first
 _DAMAGE = (OSError, ValueError, KeyError, EOFError, TypeError, zipfile.BadZipFile)
 
 
-def damaged(path: Path, error: BaseException) -> RunDirError:
-    """The one line for a checkpoint file that cannot be read."""
-    reason = (str(error).strip().splitlines() or [type(error).__name__])[0]
+def damaged(path: Path, error: BaseException | str) -> RunDirError:
+    """The one line for a checkpoint file that cannot be read (`error`: what reading it raised,
+    or the reason in words)."""
+    if isinstance(error, BaseException):
+        first = (str(error).strip().splitlines() or [""])[0]
+        error = f"{type(error).__name__}: {first}" if first else type(error).__name__
     run = path.parent.parent
-    return RunDirError(f"{path}: damaged checkpoint ({type(error).__name__}: {reason}); the run "
+    return RunDirError(f"{path}: damaged checkpoint ({error}); the run "
                        f"cannot continue from it: delete {run} (or choose another "
                        "--run-dir/--out) to start afresh, or restore the file from a copy")
 
@@ -56,6 +59,17 @@ def _genome(arrays: Any, prefix: str) -> Genome:
     return Genome(active=jnp.asarray(arrays[f"{prefix}_active"]),
                   length=jnp.asarray(arrays[f"{prefix}_length"]),
                   height=jnp.asarray(arrays[f"{prefix}_height"]))
+
+
+def _check_zip(path: Path) -> None:
+    """A RunDirError unless `path` is a zip archive: np.load would take any other file for a
+    pickle and say that pickles are refused, which misleads."""
+    try:
+        ok = zipfile.is_zipfile(path)
+    except OSError as e:
+        raise damaged(path, e) from None
+    if not ok:
+        raise damaged(path, "not an .npz archive: cut short, emptied or overwritten")
 
 
 def _outcome_field(arrays: Any, name: str) -> np.ndarray:
@@ -112,6 +126,7 @@ def read_info(directory: str | Path) -> dict[str, Any] | None:
             raise ValueError("not a checkpoint sidecar")
     except _DAMAGE as e:
         raise damaged(directory / INFO_FILE, e) from None
+    _check_zip(directory / STATE_FILE)
     try:
         with np.load(directory / STATE_FILE) as arrays:  # the npz is the truth (module doc)
             info["generation"] = int(arrays["generation"])
@@ -128,6 +143,7 @@ def load(directory: str | Path):
     path = directory / STATE_FILE
     if not path.exists():
         raise FileNotFoundError(f"no checkpoint at {path}")
+    _check_zip(path)
     try:
         with np.load(path) as arrays:
             version = int(arrays["format_version"])

@@ -221,6 +221,13 @@ class RunDir:
         finally:
             os.close(fd)  # closing the descriptor releases the lock
 
+    def check_unlocked(self) -> None:
+        """RunDirError if another process holds `lock()` now (asked before anything else, so
+        that a second writer hears that first, not what the directory's files say)."""
+        if self.path.is_dir():
+            with self.lock():
+                pass
+
     def start(self, cfg: Config, meta: dict) -> None:
         """Prepares a fresh run: clears every file of an earlier run in this directory, its
         derived results too (robustness tables, pictures: they judged another hand), then
@@ -296,6 +303,8 @@ class RunDir:
         try:
             os.write(fd, line.encode())
             os.fsync(fd)
+        except OSError as e:  # a full disk: name the file (a cut line is dropped on reading)
+            raise OSError(e.errno, e.strerror, str(self.metrics_path)) from e
         finally:
             os.close(fd)
 
