@@ -15,7 +15,8 @@
         <scenario>.csv         one row per group (tables.GROUP_FIELDS)
         <scenario>_trials.csv  one row per trial (tables.TRIAL_FIELDS)
         <scenario>.png         the scenario's figure (scenario_plots.py)
-        summary.json           every scenario's overall counts, groups and wall time
+        summary.json           the best hand it judged (best_genome.json's record), every
+                               scenario's overall counts, groups, settings and wall time
 
 `RunDir` owns these paths: no other module spells a name of this layout, and constructing a
 `RunDir` touches nothing on disk (only `start`, `resume` and the writers do).
