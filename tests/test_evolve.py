@@ -300,7 +300,7 @@ def test_checkpoint_round_trip_keeps_dtypes(tiny_cfg, tiny_evaluator, tmp_path):
 # ------------------------------------------------------------------ the GA's guarantees
 
 
-@pytest.mark.parametrize("keep_elite", [True, False])
+@pytest.mark.parametrize("keep_elite", [True, pytest.param(False, marks=pytest.mark.slow)])
 def test_best_ever_never_decreases(tiny_cfg, tiny_evaluator, tmp_path, keep_elite):
     cfg = with_ga(tiny_cfg, num_generations=5, keep_elite=keep_elite)
     state, rd = run(cfg, tmp_path / "r", tiny_evaluator)
@@ -383,6 +383,7 @@ def medium_sphere():
     evaluator.close()
 
 
+@pytest.mark.slow  # 20 s on 2 cores with a cold compilation cache: the slower tier (.ci/run)
 def test_a_short_evolution_improves_the_medium_sphere(medium_sphere, tmp_path):
     cfg, evaluator = medium_sphere
     state, rd = run(with_run(cfg, seed=1), tmp_path / "r", evaluator)

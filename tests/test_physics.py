@@ -87,7 +87,7 @@ def test_object_alone_stays_put(shape):
     np.testing.assert_allclose(np.abs(np.sum(start[:, 3:] * end[:, 3:], 1)), 1.0, atol=1e-5)
 
 
-SLOWER_TIER_SHAPES = ("box", "cylinder")  # the sphere and the capsule run in the core tier
+SLOWER_TIER_SHAPES = ("box", "cylinder", "capsule")  # the sphere runs in the core tier
 
 
 @pytest.mark.parametrize("shape", [

@@ -196,6 +196,7 @@ def test_one_replica_run_is_the_noise_free_run_bit_for_bit(evaluator, tmp_path):
         np.testing.assert_array_equal(x, y)
 
 
+@pytest.mark.slow  # the same invariant without replicas is in the core tier (test_evolve*.py)
 def test_resume_with_replicas_equals_uninterrupted(one_angle_evaluator, tmp_path):
     evaluator = one_angle_evaluator
     cfg = config(tmp_path, **ONE_ANGLE, **{"fitness.replicas": K})
@@ -214,6 +215,7 @@ def test_resume_with_replicas_equals_uninterrupted(one_angle_evaluator, tmp_path
     assert float(state.best_fitness) == float(full.best_fitness)
 
 
+@pytest.mark.slow  # the same invariant without replicas is in the core tier (test_evolve*.py)
 def test_reused_outcomes_with_replicas_are_what_simulating_again_gives(one_angle_evaluator,
                                                                        tmp_path):
     evaluator = one_angle_evaluator
@@ -227,6 +229,7 @@ def test_reused_outcomes_with_replicas_are_what_simulating_again_gives(one_angle
     np.testing.assert_array_equal(on.fitness, off.fitness)
 
 
+@pytest.mark.slow  # the same invariant without replicas is in the core tier (test_evolve*.py)
 def test_run_many_with_replicas_equals_each_run_alone(one_angle_evaluator, tmp_path):
     evaluator = one_angle_evaluator
     cfgs = [config(tmp_path / "batch", **ONE_ANGLE, **{"fitness.replicas": K, "run.seed": seed,
