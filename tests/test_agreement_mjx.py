@@ -44,7 +44,8 @@ HINGE = """
 </mujoco>"""
 
 
-@pytest.mark.parametrize("qvel0", [0.0, 2.9])  # saturated (0.5 x 3 > 0.156 N m), not saturated
+# saturated (0.5 x 3 > 0.156 N m) in the core tier; not saturated in the slower tier
+@pytest.mark.parametrize("qvel0", [0.0, pytest.param(2.9, marks=pytest.mark.slow)])
 def test_saturated_servo_steps_as_in_mujoco_c(qvel0):
     """One finger block on its hinge with our servo (kv 0.5, capped at 0.156 N m), driven at
     3 rad/s: one implicitfast step in MJX with `mjx_fixes` equals MuJoCo C's. MJX 3.17's own

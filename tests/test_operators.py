@@ -303,6 +303,7 @@ def test_next_population_elite_clones(parents):
     assert_same(same, gn.index(pop, np.repeat(elites, 10)))
 
 
+@pytest.mark.slow  # two more compiles of next_population (keep_elite = false is no default)
 def test_next_population_varies_every_clone_without_keep_elite(parents):
     pop, fitness = parents
     elites = np.asarray(ops.select_elites(fitness, 2))

@@ -96,6 +96,7 @@ def test_rerun_skips_finished_runs_and_resumes_for_more_generations(sweep, tmp_p
                   backend="mujoco", report=False, progress=lambda _: None)
 
 
+@pytest.mark.slow  # a sweep, robustness and a report: the slower tier (.ci/run runs it)
 def test_report_with_robustness_draws_success_against_size(tmp_path):
     result = run_sweep(objects=["sphere"], sizes=["small"], seeds=[3], overrides=BUDGET,
                        out_dir=tmp_path, backend="mujoco", robustness_trials=2,
