@@ -215,7 +215,7 @@ def test_a_run_directory_has_one_writer(tiny_cfg, tiny_evaluator, tmp_path):
     rows = rd.read_metrics()
     with rd.lock():  # stands in for a run still writing it
         for resume, cfg in ((False, tiny_cfg), (True, with_ga(tiny_cfg, num_generations=4))):
-            with pytest.raises(RunDirError, match="another run is writing"):
+            with pytest.raises(RunDirError, match=r"another run \(PID \d+\) is writing"):
                 runner.run(cfg, rd.path, resume=resume, progress=quiet, evaluator=tiny_evaluator)
     assert without_seconds(rd.read_metrics()) == without_seconds(rows)  # nothing mixed in
     _, rd = run(with_ga(tiny_cfg, num_generations=4), rd.path, tiny_evaluator, resume=True)

@@ -85,7 +85,8 @@ def test_a_second_evolve_hears_of_the_writer_first(finished_run, tmp_path):
         for extra in ([], ["--resume", "--generations", "3"]):
             code, _, err = cli_here("evolve", *TINY, "--generations", "2", "--run-dir",
                                     str(rd.path), *extra)
-            assert code == 2 and "another run is writing" in one_line(err)
+            line = one_line(err)
+            assert code == 2 and f"another run (PID {os.getpid()}) is writing" in line
 
 
 def test_robustness_and_render_refuse_a_directory_another_writer_holds(tmp_path):
@@ -94,10 +95,11 @@ def test_robustness_and_render_refuse_a_directory_another_writer_holds(tmp_path)
 
     rd = fake_run(tmp_path / "run", overrides={"ga.num_generations": 2})
     with rd.lock():
-        with pytest.raises(RunDirError, match="another run is writing"):
+        with pytest.raises(RunDirError, match=r"another run \(PID \d+\) is writing"):
             run_robustness(rd.path, trials=1)
-        with pytest.raises(RunDirError, match="another run is writing"):
+        with pytest.raises(RunDirError, match=r"another run \(PID \d+\) is writing"):
             render_run(rd.path)
+    assert not rd.writer_path.exists()  # the holder's PID goes with the lock
 
 
 # ---------------------------------------------- 2. replacing a run replaces all of it

@@ -11,6 +11,7 @@
       plots/hand.png       picture of the best hand mid-grasp (`mjx-gripper render`, render.py)
       best_hand.xml        standalone MJCF of the best hand (io/mjcf_export.py)
       checkpoint/          state.npz + state.json (io/checkpoint.py)
+      .writer              the PID of the process writing the directory now (RunDir.lock)
       robustness/          the robustness scenarios (`mjx-gripper robustness`, scenarios.py):
         <scenario>.csv         one row per group (tables.GROUP_FIELDS)
         <scenario>_trials.csv  one row per trial (tables.TRIAL_FIELDS)
@@ -182,6 +183,7 @@ class RunDir:
     hand_xml_path = property(lambda self: self.path / "best_hand.xml")
     checkpoint_dir = property(lambda self: self.path / "checkpoint")
     robustness_dir = property(lambda self: self.path / "robustness")
+    writer_path = property(lambda self: self.path / ".writer")  # PID of the lock's holder
     robustness_summary_path = property(lambda self: self.robustness_dir / "summary.json")
 
     def best_path(self, generation: int) -> Path:
@@ -207,20 +209,37 @@ class RunDir:
         """Holds the run directory for one writer (made if missing): a second run, or a resume,
         into a directory another run is writing gets RunDirError instead of mixing its rows in.
 
-        The lock is an flock on the directory itself (no extra file), released when the writer
-        ends, and by the OS if it is killed, so a killed run leaves no stale lock."""
+        The lock is an flock on the directory itself, released when the writer ends, and by
+        the OS if it is killed, so a killed run leaves no stale lock. The holder's PID goes to
+        `.writer` beside it, only to be named to a second writer (a stale one is overwritten)."""
         self.path.mkdir(parents=True, exist_ok=True)
         fd = os.open(self.path, os.O_RDONLY)
         try:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
-                raise RunDirError(f"{self.path}: another run is writing this run directory; "
+                holder = self._writer_pid()
+                who = f"another run (PID {holder})" if holder else "another run"
+                raise RunDirError(f"{self.path}: {who} is writing this run directory; "
                                   "wait for it to end, or choose another --run-dir/--out"
                                   ) from None
-            yield self
+            mine = f"{os.getpid()}\n"
+            with contextlib.suppress(OSError):  # read-only: the writes that matter will say so
+                atomic.write_text(self.writer_path, mine)
+            try:
+                yield self
+            finally:
+                with contextlib.suppress(OSError):
+                    if self.writer_path.read_text() == mine:
+                        self.writer_path.unlink()
         finally:
             os.close(fd)  # closing the descriptor releases the lock
+
+    def _writer_pid(self) -> int | None:
+        try:
+            return int(self.writer_path.read_text().strip())
+        except (OSError, ValueError):
+            return None
 
     def check_unlocked(self) -> None:
         """RunDirError if another process holds `lock()` now (asked before anything else, so
