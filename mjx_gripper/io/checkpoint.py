@@ -27,7 +27,7 @@ import numpy as np
 from mjx_gripper.fitness import Outcome
 from mjx_gripper.genome import Genome
 from mjx_gripper.io import atomic
-from mjx_gripper.io.run_dir import RunDirError
+from mjx_gripper.io.run_dir import RunDirError, error_text
 
 STATE_FILE = "state.npz"
 INFO_FILE = "state.json"
@@ -41,8 +41,7 @@ def damaged(path: Path, error: BaseException | str) -> RunDirError:
     """The one line for a checkpoint file that cannot be read (`error`: what reading it raised,
     or the reason in words)."""
     if isinstance(error, BaseException):
-        first = (str(error).strip().splitlines() or [""])[0]
-        error = f"{type(error).__name__}: {first}" if first else type(error).__name__
+        error = error_text(error)
     run = path.parent.parent
     return RunDirError(f"{path}: damaged checkpoint ({error}); the run "
                        f"cannot continue from it: delete {run} (or choose another "

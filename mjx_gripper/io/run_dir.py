@@ -383,10 +383,15 @@ def _metric_value(name: str, text: str | None) -> int | float:
     return int(text) if name in INT_FIELDS else float(text)
 
 
+def error_text(error: BaseException) -> str:
+    """'Type: first line of the message' (the type alone if it says nothing): one line."""
+    first = (str(error).strip().splitlines() or [""])[0]
+    return f"{type(error).__name__}: {first}" if first else type(error).__name__
+
+
 def damaged_file(path: Path, error: BaseException) -> RunDirError:
     """The one line for a run-directory file that cannot be read."""
-    reason = (str(error).strip().splitlines() or [type(error).__name__])[0]
-    return RunDirError(f"{path}: damaged ({type(error).__name__}: {reason}); restore it "
+    return RunDirError(f"{path}: damaged ({error_text(error)}); restore it "
                        "from a copy, or delete the run directory and run it again")
 
 
