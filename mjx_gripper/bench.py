@@ -333,7 +333,6 @@ def run_check(cfg: Config, n_random: int = CHECK_RANDOM, num_steps: int | None =
     from .evaluation import Evaluator
     from .fitness import CLASS_NAMES, HOLD, classify
     from .jax_setup import enable_compilation_cache
-    from .worlds import Worlds
 
     enable_compilation_cache()
     full_cfg, full = cfg, cfg.world.num_steps
@@ -361,7 +360,7 @@ def run_check(cfg: Config, n_random: int = CHECK_RANDOM, num_steps: int | None =
         full_cls = ref_cls[:n_ref]
     else:  # the expectations are for the full episode
         full_peer = MujocoC(full_cfg)
-        full_cls = classify(full_peer.simulate(Worlds(*(x[:n_ref] for x in worlds))), full_cfg)
+        full_cls = classify(full_peer.simulate(worlds.first(n_ref)), full_cfg)
         full_peer.close()
     ok = as_expected(expected, full_cls)
     result = {

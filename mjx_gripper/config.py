@@ -28,6 +28,8 @@ SIZES = ("small", "medium", "large")
 CONES = ("pyramidal", "elliptic")
 CONTACT_MODELS = ("coulomb", "ode_slip")
 GAP_RULES = ("width", "fixed")
+CONTROLLER_KINDS = ("script", "evolved")
+CONTROLLER_STARTS = ("random", "script")
 SOLVERS = ("Newton", "CG")
 INT32_MAX = 2**31 - 1  # the int fields' upper bound: JAX's default integers are 32-bit
 SEED_MAX = 2**32 - 1  # jax.random.key keeps a seed's low 32 bits: 2**32 would repeat seed 0
@@ -282,6 +284,12 @@ class ControllerConfig:
     lift_height: float  # the slide stops after lifting this far
     slide_kp: float  # the slide's position servo
     slide_kv: float
+    kind: str  # "script" (the thesis) or "evolved" (controller_genes.py)
+    speed_range: tuple[float, float]  # an evolved block's closing speed
+    torque_range: tuple[float, float]  # an evolved block's cap per phase, x its stall cap
+    lift_delay_range: tuple[float, float]
+    max_lift_blocks: int
+    initial: str  # an evolved controller's generation 0: "random" or "script"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -317,6 +325,7 @@ class GAConfig:
     copy_rate: float  # per empty slot: copy an existing finger into it
     mutation_scale: float  # redraw as min * (1 + scale * r), as in generation 0
     crossover: bool
+    controller_mutation_rate: float  # controller.kind = "evolved": per block and per hand
 
     @property
     def num_elites(self) -> int:
@@ -325,6 +334,17 @@ class GAConfig:
     @property
     def clones_per_elite(self) -> int:
         return self.population_size // self.num_elites
+
+
+@dataclasses.dataclass(frozen=True)
+@_defaults("refine")
+class RefineConfig:
+    """The memetic refinement of the elites (refine.py); off when elites = 0."""
+
+    elites: int  # the best this many elites are refined each generation
+    pairs: int  # antithetic perturbation pairs per refined elite
+    sigma: float  # perturbation, x each gene's range
+    learning_rate: float  # step length, x each gene's range
 
 
 @dataclasses.dataclass(frozen=True)
@@ -349,6 +369,7 @@ class Config:
     controller: ControllerConfig = ControllerConfig()
     fitness: FitnessConfig = FitnessConfig()
     ga: GAConfig = GAConfig()
+    refine: RefineConfig = RefineConfig()
     run: RunConfig = RunConfig()
 
     def replace(self, **sections: Any) -> Config:
@@ -478,6 +499,9 @@ INT_RANGES = {
     "ga.population_size": (2, INT32_MAX),
     "ga.num_generations": (1, INT32_MAX),
     "ga.initial_blocks": (1, 15),
+    "controller.max_lift_blocks": (1, 15),
+    "refine.elites": (0, INT32_MAX),
+    "refine.pairs": (1, INT32_MAX),
     "run.seed": (0, SEED_MAX),
     "run.checkpoint_every": (1, INT32_MAX),
     "run.num_threads": (0, INT32_MAX),
@@ -541,6 +565,17 @@ def validate(cfg: Config) -> None:
         _positive(f"controller.{name}", getattr(c, name))
     for name in ("lift_delay", "lift_height", "slide_kv"):
         _non_negative(f"controller.{name}", getattr(c, name))
+    _choice("controller.kind", c.kind, CONTROLLER_KINDS)
+    _choice("controller.initial", c.initial, CONTROLLER_STARTS)
+    for name in ("speed_range", "torque_range", "lift_delay_range"):
+        lo, hi = getattr(c, name)
+        _check(0 <= lo <= hi, f"controller.{name} = {[lo, hi]}: must be [low, high] with "
+               "0 <= low <= high")
+    _check(c.speed_range[0] > 0, f"controller.speed_range = {list(c.speed_range)}: the "
+           "closing speed must be > 0")
+    _check(c.torque_range[0] > 0 and c.torque_range[1] <= 1,
+           f"controller.torque_range = {list(c.torque_range)}: must lie in (0, 1], a fraction "
+           "of the servo's stall torque")
     _positive("fitness.ground_tolerance", f.ground_tolerance)
     for name in ("lifted_height", "held_height"):
         _non_negative(f"fitness.{name}", getattr(f, name), "m")
@@ -554,6 +589,21 @@ def validate(cfg: Config) -> None:
     for name in ("mutation_rate", "removal_rate", "addition_rate", "copy_rate"):
         _fraction(f"ga.{name}", getattr(g, name))
     _check(g.mutation_scale >= 0, f"ga.mutation_scale = {g.mutation_scale}: must be >= 0")
+    _fraction("ga.controller_mutation_rate", g.controller_mutation_rate)
+    rf = cfg.refine
+    if rf.elites:
+        _check(rf.elites <= g.num_elites, f"refine.elites = {rf.elites}: must be <= the number "
+               f"of elites ({g.num_elites})")
+        _check(g.keep_elite, f"refine.elites = {rf.elites}: needs ga.keep_elite = true (an elite's "
+               "unmutated clone is the centre its perturbations are measured from)"
+               )
+        room = g.clones_per_elite - 1
+        _check(2 * rf.pairs + 1 <= room, f"refine.pairs = {rf.pairs}: a refined elite takes "
+               f"2 x pairs + 1 = {2 * rf.pairs + 1} of its varied clones' places, but it has "
+               f"{room} (ga.population_size / elites - 1)")
+    _check(0 < rf.sigma <= 0.5, f"refine.sigma = {rf.sigma}: must be in (0, 0.5]")
+    _check(0 < rf.learning_rate <= 1,
+           f"refine.learning_rate = {rf.learning_rate}: must be in (0, 1]")
     _choice("run.backend", r.backend, BACKEND_CHOICES)
     _check("\0" not in r.out_dir,
            f"run.out_dir = {show(r.out_dir)}: a folder name cannot hold a NUL character")

@@ -9,15 +9,16 @@ A backend's loop over the `n_ctrl = num_steps // control_substeps` control perio
     for k in range(n_ctrl):
         ep = check(xp, ep, qpos, qvel)           # flag NaN / runaway worlds
         (reset the unstable worlds to their start state: keeps the solver cheap)
-        ep, act = control(xp, ep, k * dt_ctrl, qpos, qvel, palm_active, touching, sv,
-                          cfg, idx)
+        ep, act = control(xp, ep, k * dt_ctrl, qpos, qvel, active, block_touch, sv,
+                          cfg, idx, genes)
         qpos, qvel = place_object(xp, qpos, qvel, act.appear, sv.pose, idx)
-        (set the servo targets act.joint_target and the slide target act.slide_target, then
-         step the physics control_substeps times; after each step:)
+        (set the servo targets act.joint_target, where given the servos' force ranges
+         +-act.force_cap, and the slide target act.slide_target, then step the physics
+         control_substeps times; after each step:)
             ep = score_step(xp, ep, *measure(xp, qpos, sv.half, cfg, idx), cfg)
         (where the backend sees them, per step or per period, the engine's reports:)
             ep = engine_flags(xp, ep, overflow, capped)
-        (touching = an active block touches the object now)
+        (block_touch = which active blocks touch the object now)
     return outcome(xp, ep, qpos, qvel, sv.half, cfg, idx)
 
 No Python control flow depends on array values, so the JAX rollout traces it as it stands.
@@ -52,6 +53,7 @@ from . import controller as ctl
 from . import objects
 from .config import Config
 from .fitness import Outcome, step_fitness
+from .types import MAX_DEPTH
 
 MAX_SPEED = 1e3  # rad/s or m/s: a state moving faster than this has blown up
 
@@ -82,8 +84,10 @@ class Action(NamedTuple):
     """One control decision."""
 
     appear: Any  # bool [...], the object appears now
-    joint_target: Any  # float [...], rad/s, every hinge servo's velocity target
+    joint_target: Any  # float [..., 15], rad/s, each hinge servo's velocity target
     slide_target: Any  # float [...], m, the slide's position target
+    force_cap: Any  # float [..., 15], N m, each hinge servo's torque cap; None: the compiled
+    # caps (the script)
 
 
 def start(xp, shape=(), dtype=None) -> Episode:
@@ -118,18 +122,29 @@ def check(xp, ep: Episode, qpos, qvel) -> Episode:
     return ep._replace(unstable=ep.unstable | bad)
 
 
-def control(xp, ep: Episode, t, qpos, qvel, palm_active, touching, sv: StartValues,
-           cfg: Config, idx) -> tuple[Episode, Action]:
-    """The script's decision at time t (s) from the state at the start of the period (after the
-    unstable worlds were reset): the object's speed is sampled, the object may appear, the
-    servo and slide targets are set. palm_active: bool [..., 5], the slots with a finger."""
+def control(xp, ep: Episode, t, qpos, qvel, active, block_touch, sv: StartValues,
+            cfg: Config, idx, genes=None) -> tuple[Episode, Action]:
+    """The controller's decision at time t (s) from the state at the start of the period (after
+    the unstable worlds were reset): the object's speed is sampled, the object may appear, the
+    servo and slide targets are set. active: bool [..., 15], the hand's blocks (slot-major);
+    block_touch: bool [..., 15], which of them touch the object now; genes: the worlds'
+    `controller_genes.ControllerGenes` with block fields [..., 15] (evolved controller), or None
+    (the script)."""
     od = idx.object_dof
     closing = (ep.script.phase == ctl.CLOSE) & ~ep.unstable
     speed = xp.where(closing, xp.linalg.norm(qvel[..., od:od + 3], axis=-1), 0.0)
     palm_qpos = idx.block_qpos[:, 0]
     palm_qpos = palm_qpos * (palm_qpos >= 0)  # absent slots (-1) are masked by palm_active
-    script, joint_target, slide_target, appear = ctl.script_step(
-        xp, ep.script, t, qpos[..., palm_qpos], palm_active, touching, sv.slide0, cfg)
+    palm_active = active[..., ::MAX_DEPTH]
+    if genes is None:  # a static choice: the config's controller.kind
+        script, joint_target, slide_target, appear = ctl.script_step(
+            xp, ep.script, t, qpos[..., palm_qpos], palm_active, block_touch, sv.slide0, cfg)
+        joint_target = xp.broadcast_to(joint_target[..., None], block_touch.shape)
+        force_cap = None
+    else:
+        script, joint_target, force_cap, slide_target, appear = ctl.reactive_step(
+            xp, ep.script, t, qpos[..., palm_qpos], palm_active, block_touch, active,
+            sv.slide0, genes, cfg)
     z0 = sv.pose[..., 2]
     ep = ep._replace(
         script=script,
@@ -138,7 +153,7 @@ def control(xp, ep: Episode, t, qpos, qvel, palm_active, touching, sv: StartValu
         prev_h=xp.where(appear, z0, ep.prev_h),
         max_h=xp.where(appear, z0, ep.max_h),
     )
-    return ep, Action(appear, joint_target, slide_target)
+    return ep, Action(appear, joint_target, slide_target, force_cap)
 
 
 def place_object(xp, qpos, qvel, appear, pose, idx):

@@ -5,7 +5,8 @@ A generation is two halves around one evaluation, so that the host loop (`runner
 evaluate several runs' hands in one batched call:
 
 - `propose(cfg, root, state)`: the next population (generation 0: `random_population`; later:
-  `next_population`, selection and variation), and for each child the hand of the last
+  `next_population`, selection and variation, then with `refine.elites` the memetic rows of
+  `refine.py`), and for each child the hand of the last
   generation it repeats bit for bit, if any (`run.reuse_fitness`);
 - `accept(proposal, evaluation, state)`: the evaluated generation, repeated hands taking their
   earlier outcomes, and the best hand ever seen kept (ties keep the older hand).
@@ -46,6 +47,7 @@ from mjx_gripper.evaluation import Evaluation, evaluation_of
 from mjx_gripper.fitness import Outcome
 from mjx_gripper.genome import Genome, describe, index, num_blocks, random_population
 from mjx_gripper.operators import next_population
+from mjx_gripper.refine import refine_population
 from mjx_gripper.types import Key, Metrics
 
 EvaluateFn = Callable[[Genome], Evaluation]
@@ -90,20 +92,22 @@ def ranked(fitness: np.ndarray) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=8)
-def _operators(ga, world) -> tuple[Callable, Callable]:
-    """The jitted random population and variation of one GA and world config (compiled once per
-    process however many runs or seeds share them; the operators read no other section)."""
-    cfg = Config().replace(ga=ga, world=world)
+def _operators(ga, world, controller, refine) -> tuple[Callable, Callable, Callable]:
+    """The jitted random population, variation and memetic refinement of one GA, world,
+    controller and refine config (compiled once per process however many runs or seeds share
+    them; the operators read no other section)."""
+    cfg = Config().replace(ga=ga, world=world, controller=controller, refine=refine)
     return (jax.jit(functools.partial(random_population, cfg=cfg, n=ga.population_size)),
-            jax.jit(functools.partial(next_population, cfg=cfg)))
+            jax.jit(functools.partial(next_population, cfg=cfg)),
+            jax.jit(functools.partial(refine_population, cfg=cfg)))
 
 
 def repeated_hands(children: Genome, previous: Genome) -> np.ndarray:
     """int64[P]: for each child, the index of a hand of `previous` identical to it (the same
-    active mask and sizes, bit for bit, inactive entries included), else -1."""
+    active mask, sizes and controller genes, bit for bit, inactive entries included), else -1."""
     def keys(g: Genome) -> list[bytes]:
-        a, ln, h = (np.asarray(x) for x in (g.active, g.length, g.height))
-        return [a[i].tobytes() + ln[i].tobytes() + h[i].tobytes() for i in range(a.shape[0])]
+        leaves = [np.asarray(x) for x in jax.tree.leaves(g)]
+        return [b"".join(x[i].tobytes() for x in leaves) for i in range(leaves[0].shape[0])]
 
     seen: dict[bytes, int] = {}
     for j, k in enumerate(keys(previous)):
@@ -114,13 +118,20 @@ def repeated_hands(children: Genome, previous: Genome) -> np.ndarray:
 def propose(cfg: Config, root: Key, state: EvolutionState | None) -> Proposal:
     """The next generation's population (generation 0 when `state` is None) and the hands it
     repeats (none unless run.reuse_fitness)."""
-    random_fn, vary_fn = _operators(cfg.ga, cfg.world)
+    random_fn, vary_fn, refine_fn = _operators(cfg.ga, cfg.world, cfg.controller, cfg.refine)
     if state is None:
         generation = 0
         children = random_fn(generation_key(root, 0))
     else:
         generation = state.generation + 1
-        children = vary_fn(generation_key(root, generation), state.population, state.fitness)
+        key = generation_key(root, generation)
+        children = vary_fn(key, state.population, state.fitness)
+        if cfg.refine.elites:  # the memetic step (refine.py): the last generation's
+            # perturbations (it held some from generation 1 on) and this generation's
+            previous = {} if state.generation < 1 else {
+                "prev_key": generation_key(root, state.generation),
+                "previous": state.population, "previous_fitness": state.fitness}
+            children = refine_fn(key, children, **previous)
     p = cfg.ga.population_size
     source = (repeated_hands(children, state.population)
               if state is not None and cfg.run.reuse_fitness else np.full(p, -1, np.int64))

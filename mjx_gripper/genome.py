@@ -14,6 +14,10 @@ Invariants of a valid genome (`is_valid`):
 - canonical form: inactive entries have length = height = 0.0 exactly, so equal hands are equal
   arrays (`canonicalize`).
 
+With `controller.kind = "evolved"` a genome also carries its controller's genes
+(`controller_genes.ControllerGenes`, per block and per hand) in `controller`; under the script it
+is None. They share the body's mask: canonical and valid as `controller_genes` says.
+
 The JSON form (`to_dict`, `save_json`) is for one genome and is written in centimetres, as the
 thesis reports sizes; it round-trips exactly to float32.
 """
@@ -30,6 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_gripper import controller_genes as cg
 from mjx_gripper.config import Config
 from mjx_gripper.types import MAX_DEPTH, N_SLOTS, Key
 
@@ -45,6 +50,7 @@ class Genome:
     active: jax.Array  # bool[..., 5, 3]; active[..., d] implies active[..., d-1]
     length: jax.Array  # float32[..., 5, 3], m, along the finger, in [0.066, 0.099]; 0 if off
     height: jax.Array  # float32[..., 5, 3], m, radial thickness, in [0.0225, 0.03375]; 0 if off
+    controller: cg.ControllerGenes | None = None  # the evolved controller's genes; None: script
 
     @property
     def batch_shape(self) -> tuple[int, ...]:
@@ -103,7 +109,12 @@ def random_genome(key: Key, cfg: Config) -> Genome:
 
     active, _ = jax.lax.scan(place, jnp.zeros((N_SLOTS, MAX_DEPTH), bool), slot_keys)
     length, height = random_block_sizes(key_sizes, (N_SLOTS, MAX_DEPTH), cfg)
-    return canonicalize(Genome(active=active, length=length, height=height))
+    controller = None
+    if cfg.controller.kind == "evolved":  # a static choice; the body's keys are the script's
+        controller = (cg.script_genes(cfg, active) if cfg.controller.initial == "script"
+                      else cg.random_genes(jax.random.fold_in(key, 1), active, cfg))
+    return canonicalize(Genome(active=active, length=length, height=height,
+                               controller=controller))
 
 
 def random_population(key: Key, cfg: Config, n: int) -> Genome:
@@ -119,6 +130,7 @@ def canonicalize(g: Genome) -> Genome:
         active=active,
         length=jnp.where(active, jnp.asarray(g.length, jnp.float32), zero),
         height=jnp.where(active, jnp.asarray(g.height, jnp.float32), zero),
+        controller=None if g.controller is None else cg.canonical(g.controller, active),
     )
 
 
@@ -143,7 +155,10 @@ def is_valid(g: Genome, cfg: Config) -> jax.Array:
     in_bounds = (length >= l_min) & (length <= l_max) & (height >= h_min) & (height <= h_max)
     sizes_ok = jnp.all(jnp.where(active, in_bounds, True), axis=(-2, -1))
     zeros_ok = jnp.all(jnp.where(active, True, (length == 0.0) & (height == 0.0)), axis=(-2, -1))
-    return prefix & sizes_ok & zeros_ok
+    ok = prefix & sizes_ok & zeros_ok
+    if g.controller is not None:
+        ok &= cg.is_valid(g.controller, active, cfg)
+    return ok
 
 
 def num_blocks(g: Genome) -> jax.Array:
@@ -207,7 +222,10 @@ def to_dict(g: Genome) -> dict[str, Any]:
             if active[slot, d]
         ]
         fingers.append({"slot": slot, "blocks": blocks})
-    return {"num_blocks": int(active.sum()), "fingers": fingers}
+    d = {"num_blocks": int(active.sum()), "fingers": fingers}
+    if g.controller is not None:
+        d["controller"] = cg.to_dict(g.controller, active)
+    return d
 
 
 def from_dict(d: dict[str, Any]) -> Genome:
@@ -227,6 +245,8 @@ def from_dict(d: dict[str, Any]) -> Genome:
     n = sum(len(f) for f in fingers)
     if "num_blocks" in d and int(d["num_blocks"]) != n:
         raise ValueError(f"num_blocks = {d['num_blocks']} but the fingers hold {n} blocks")
+    if "controller" in d:
+        g = dataclasses.replace(g, controller=cg.from_dict(d["controller"], g.active))
     return g
 
 
@@ -241,11 +261,15 @@ def load_json(path: str | Path) -> Genome:
 
 
 def describe(g: Genome) -> str:
-    """One line for one genome, e.g. '12 blocks, fingers [3, 2, 3, 2, 2]'."""
+    """One line for one genome, e.g. '12 blocks, fingers [3, 2, 3, 2, 2]' (with an evolved
+    controller: '...; lift 0.31 s after 2 blocks touch; 4 of 12 blocks stop on touch')."""
     active, _, _ = _one(g, "describe")
     n = int(active.sum())
     depths = [int(x) for x in active.sum(-1)]
-    return f"{n} block{'' if n == 1 else 's'}, fingers {depths}"
+    text = f"{n} block{'' if n == 1 else 's'}, fingers {depths}"
+    if g.controller is not None:
+        text += "; " + cg.describe(g.controller, active)
+    return text
 
 
 def stack(genomes: Sequence[Genome]) -> Genome:

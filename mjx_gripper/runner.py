@@ -13,6 +13,7 @@ multiple of a quarter of the generation's full count (`padded_worlds`): at most 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -152,10 +153,15 @@ class RunSession:
     def finish(self) -> EvolutionState:
         """The final files: population.npz, the fitness plot, best_hand.xml."""
         rd, cfg, state = self.rd, self.cfg, self.state
+        pop = state.population
+        controller = {} if pop.controller is None else {  # the evolved controller's genes
+            f"controller_{f.name}": np.asarray(getattr(pop.controller, f.name))
+            for f in dataclasses.fields(pop.controller)}
         rd.write_population({
-            "active": np.asarray(state.population.active, bool),
-            "length": np.asarray(state.population.length, np.float32),
-            "height": np.asarray(state.population.height, np.float32),
+            "active": np.asarray(pop.active, bool),
+            "length": np.asarray(pop.length, np.float32),
+            "height": np.asarray(pop.height, np.float32),
+            **controller,
             "fitness": np.asarray(state.fitness, np.float32),
             "generation": np.int64(state.generation),
         })

@@ -3,13 +3,16 @@
 A *world* is one hand in one sample. Every backend (`backends/`) simulates a `Worlds` batch and
 returns one `Outcome` per world; `layout` is the one place where hands and samples become worlds
 (world = hand x S + sample) and `pad` the one padding rule (copies of the last world, whose
-results the caller drops).
+results the caller drops). With an evolved controller each world also carries its hand's
+controller genes (`controller`, a `controller_genes.ControllerGenes` with leading [W]); under
+the script it is None.
 """
 
 from __future__ import annotations
 
 from typing import Any, NamedTuple
 
+import jax
 import numpy as np
 
 from . import objects
@@ -28,17 +31,25 @@ class Worlds(NamedTuple):
     offset: Any  # float32[W, 2], m, the object's horizontal offset from the palm axis
     scale: Any  # float32[W], the object's size relative to the compiled one (idx.half_sizes)
     gap: Any  # float32[W], m, palm underside above the object's top at the start
+    controller: Any = None  # ControllerGenes [W] of the evolved controller; None: the script
 
     @property
     def num_worlds(self) -> int:
         return int(np.shape(self.active)[0])
 
+    def first(self, n: int) -> Worlds:
+        """The first n worlds."""
+        return jax.tree.map(lambda x: np.asarray(x)[:n], self)
 
-def as_worlds(active, length, height, angle, offset, scale, gap) -> Worlds:
-    """Worlds with the layout's dtypes (bool masks, float32 sizes and poses)."""
+
+def as_worlds(active, length, height, angle, offset, scale, gap, controller=None) -> Worlds:
+    """Worlds with the layout's dtypes (bool masks, float32 sizes and poses; the controller
+    genes as numpy arrays)."""
+    if controller is not None:
+        controller = jax.tree.map(np.asarray, controller)
     return Worlds(np.asarray(active, bool),
                   *(np.asarray(x, np.float32) for x in (length, height, angle, offset, scale,
-                                                         gap)))
+                                                         gap)), controller)
 
 
 def layout(genomes, samples: Samples, cfg: Config) -> Worlds:
@@ -57,14 +68,19 @@ def layout(genomes, samples: Samples, cfg: Config) -> Worlds:
     def tile(x):
         return np.tile(np.asarray(x), (p,) + (1,) * (np.ndim(x) - 1))
 
+    controller = None
+    if genomes.controller is not None:
+        controller = jax.tree.map(
+            lambda x: np.repeat(np.asarray(x).reshape((p,) + np.shape(x)[len(active.shape) - 2:]),
+                                s, axis=0), genomes.controller)
     return as_worlds(rep(active), rep(genomes.length), rep(genomes.height), tile(samples.angle),
                      tile(samples.offset), tile(samples.scale) * objects.size_scale(cfg),
-                     np.full(p * s, objects.palm_gap(cfg), np.float32))
+                     np.full(p * s, objects.palm_gap(cfg), np.float32), controller)
 
 
 def concat(parts: list[Worlds]) -> Worlds:
     """One batch of several layouts, in order."""
-    return Worlds(*(np.concatenate(cols) for cols in zip(*parts, strict=True)))
+    return jax.tree.map(lambda *cols: np.concatenate(cols), *parts)
 
 
 def pad(worlds: Worlds, n: int) -> Worlds:
@@ -72,8 +88,8 @@ def pad(worlds: Worlds, n: int) -> Worlds:
     have = worlds.num_worlds
     if n <= have:
         return worlds
-    return Worlds(*(np.concatenate([a, np.repeat(np.asarray(a)[-1:], n - have, axis=0)])
-                    for a in worlds))
+    return jax.tree.map(lambda a: np.concatenate([a, np.repeat(np.asarray(a)[-1:], n - have,
+                                                               axis=0)]), worlds)
 
 
 def take(outcome: Outcome, n: int) -> Outcome:

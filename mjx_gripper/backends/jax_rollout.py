@@ -14,12 +14,17 @@ overflowed (`episode.py`, 'Overflow'): where the backend reports it (`EngineFlag
 overflow bitmask), after every physics step; MJX's JAX backend passes none, since its fixed
 contact slots cannot overflow.
 
+An evolved controller (`controller.kind = "evolved"`) comes with each world's genes
+(`Worlds.controller`) and sets, each control period, every hinge servo's velocity target and its
+force range (`Action.force_cap`) in that world's model; under the script the compiled ranges stay.
+
 Block-object touch comes from the JAX backend's contact array, or from per-block contact sensors
 under Warp (`scene.add_touch_sensors`, as MuJoCo C).
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import jax
@@ -27,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
+from .. import controller_genes as cg
 from .. import episode
 from ..config import Config
 from ..fitness import Outcome
@@ -36,7 +42,8 @@ from ..types import MAX_DEPTH, N_SLOTS
 from ..worlds import Worlds
 from .base import Backend
 
-# touching(model_data) -> bool: an active block touches the object (flat_active: bool[15])
+# touching(data, flat_active) -> bool[15]: which active blocks touch the object (flat_active:
+# bool[15], the hand's blocks, slot-major)
 TouchFn = Callable[[mjx.Data, jax.Array], jax.Array]
 # engine_flags(data after a step) -> (data, overflow, capped): whether a contact or constraint
 # buffer has overflowed, whether this step's solver stopped at its iteration cap unconverged,
@@ -55,7 +62,10 @@ def contact_touch(m: mjx.Model, idx: SceneIndex) -> TouchFn:
         g1, g2 = con.geom[:, 0], con.geom[:, 1]
         blk = jnp.where(g1 == idx.object_geom, geom_block[g2],
                         jnp.where(g2 == idx.object_geom, geom_block[g1], -1))
-        return jnp.any((blk >= 0) & (con.dist < 0) & flat_active[jnp.maximum(blk, 0)])
+        hit = (blk >= 0) & (con.dist < 0)
+        hits = jnp.zeros(N_SLOTS * MAX_DEPTH, jnp.int32).at[jnp.maximum(blk, 0)].add(
+            hit.astype(jnp.int32))
+        return (hits > 0) & flat_active
 
     return touching
 
@@ -63,7 +73,9 @@ def contact_touch(m: mjx.Model, idx: SceneIndex) -> TouchFn:
 def sensor_touch(sensor_adr: np.ndarray, sensor_block: np.ndarray) -> TouchFn:
     """Block-object touch from per-block contact sensors (`scene.touch_sensors`)."""
     def touching(d, flat_active):
-        return jnp.any((d.sensordata[sensor_adr] > 0) & flat_active[sensor_block])
+        hit = d.sensordata[sensor_adr] > 0
+        per_block = jnp.zeros(N_SLOTS * MAX_DEPTH, bool).at[sensor_block].set(hit)
+        return per_block & flat_active
 
     return touching
 
@@ -108,8 +120,9 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
         d0 = (mjx.make_data(model) if d_init is None else d_init).replace(qpos=q0)
         d0 = mjx.forward(model, d0)
         flat_active = world.active.reshape(-1)
+        genes = None if world.controller is None else cg.flat_blocks(world.controller)
 
-        def substep(carry, _):
+        def substep(model, carry):
             d, ep = carry
             d = mjx.step(model, d)
             ep = episode.score_step(jnp, ep, *episode.measure(jnp, d.qpos, sv.half, cfg, idx),
@@ -123,13 +136,20 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
             d, ep = carry
             ep = episode.check(jnp, ep, d.qpos, d.qvel)
             d = reset_where(ep.unstable, d0, d)
-            ep, act = episode.control(jnp, ep, k * dt_ctrl, d.qpos, d.qvel, world.active[:, 0],
-                                      touching(d, flat_active), sv, cfg, idx)
+            ep, act = episode.control(jnp, ep, k * dt_ctrl, d.qpos, d.qvel, flat_active,
+                                      touching(d, flat_active), sv, cfg, idx, genes)
             qpos, qvel = episode.place_object(jnp, d.qpos, d.qvel, act.appear, sv.pose, idx)
             ctrl = d.ctrl.at[block_act].set(act.joint_target).at[idx.slide_actuator].set(
                 act.slide_target)
             d = d.replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
-            return jax.lax.scan(substep, (d, ep), None, length=n_sub, unroll=unroll)[0], None
+            m_k = model
+            if act.force_cap is not None:  # the evolved controller: this period's caps
+                cap = act.force_cap.astype(model.actuator_forcerange.dtype)
+                m_k = model.replace(actuator_forcerange=model.actuator_forcerange.at[
+                    block_act].set(jnp.stack([-cap, cap], -1)))
+            step = functools.partial(substep, m_k)
+            return jax.lax.scan(lambda c, _: step(c), (d, ep), None, length=n_sub,
+                                unroll=unroll)[0], None
 
         (d, ep), _ = jax.lax.scan(period, (d0, episode.start(jnp)), jnp.arange(n_ctrl))
         return episode.outcome(jnp, ep, d.qpos, d.qvel, sv.half, cfg, idx)

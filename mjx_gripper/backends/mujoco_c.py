@@ -7,6 +7,10 @@ control period with constant controls; between calls numpy runs the episode's de
 returned states. Block-object contact is read from per-block `contact` sensors
 (`scene.add_touch_sensors`), which `mujoco.rollout` records per step.
 
+An evolved controller (`controller.kind = "evolved"`) sets its torque caps as each world's hinge
+servo force ranges: every world then runs on its own copy of its hand's MjModel, whose
+`actuator_forcerange` is rewritten between control periods where the caps changed.
+
 Mesh objects (the cylinder, `objects.MESH_SHAPES`) may come at any size in one batch: each
 distinct size gets its own compiled superset with the mesh's vertices scaled (milliseconds
 here), so the robustness scenarios' size increments run on this backend.
@@ -35,17 +39,20 @@ the solver's stack is a fatal error (mj_stackAlloc), not a warning: with this sc
 
 from __future__ import annotations
 
+import copy
 import os
 
 import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
+from .. import controller_genes as cg
 from .. import episode, objects
 from ..config import Config
 from ..fitness import Outcome
 from ..model import apply_genome_c
 from ..scene import SceneIndex, build_sensor_model, build_sensor_spec, initial_qpos, touch_sensors
+from ..types import N_BLOCKS
 from ..worlds import Worlds
 from .base import Backend
 
@@ -170,9 +177,15 @@ class MujocoC(Backend):
         qs, vs = slice(1, 1 + m.nq), slice(1 + m.nq, 1 + m.nq + m.nv)
 
         ep = episode.start(np, (n_world,), np.float64)
-        touching = np.zeros(n_world, bool)
+        block_touch = np.zeros((n_world, N_BLOCKS), bool)
         block_act = idx.block_actuator.reshape(-1)
-        block_act = block_act[block_act >= 0]
+        present = block_act >= 0  # a hand-only model lacks the absent blocks
+        block_act = block_act[present]
+        genes = None
+        if worlds.controller is not None:  # the evolved controller sets each world's caps
+            genes = cg.flat_blocks(worlds.controller)
+            models = [copy.copy(hm) for hm in models]  # one MjModel per world
+            caps = np.full((n_world, int(present.sum())), np.nan)
         sensor_adr, sensor_block = touch_sensors(m)
         flat_active = active.reshape(n_world, -1)
         control = np.zeros((n_world, n_sub, m.nu))
@@ -184,10 +197,16 @@ class MujocoC(Backend):
             ep = episode.check(np, ep, state[:, qs], state[:, vs])
             state[ep.unstable] = init_state[ep.unstable]
             ep, act = episode.control(np, ep, np.full(n_world, k * dt_ctrl), state[:, qs],
-                                      state[:, vs], active[:, :, 0], touching, sv, cfg, idx)
+                                      state[:, vs], flat_active, block_touch, sv, cfg, idx,
+                                      genes)
             state[:, qs], state[:, vs] = episode.place_object(
                 np, state[:, qs], state[:, vs], act.appear, sv.pose, idx)
-            control[:, :, block_act] = act.joint_target[:, None, None]
+            control[:, :, block_act] = act.joint_target[:, None, present]
+            if act.force_cap is not None:
+                cap = act.force_cap[:, present]
+                for i in np.flatnonzero(np.any(cap != caps, axis=1)):
+                    models[i].actuator_forcerange[block_act] = np.stack([-cap[i], cap[i]], -1)
+                caps = cap
             control[:, :, idx.slide_actuator] = act.slide_target[:, None]
             if record is not None:
                 record.append((state.copy(), control[:, 0].copy()))
@@ -207,8 +226,8 @@ class MujocoC(Backend):
             ep = episode.engine_flags(np, ep._replace(unstable=ep.unstable | (fresh & reset)),
                                       fresh & overflow, 0)
             if m.nsensor:  # a hand-only model of an empty hand has no touch sensors
-                touching = ((out_sensor[:, -1, sensor_adr] > 0)
-                            & flat_active[:, sensor_block]).any(1)
+                block_touch[:, sensor_block] = ((out_sensor[:, -1, sensor_adr] > 0)
+                                                & flat_active[:, sensor_block])
             state = out_state[:, -1].copy()
 
         return episode.outcome(np, ep, state[:, qs], state[:, vs], sv.half, cfg, idx)

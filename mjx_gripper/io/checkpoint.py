@@ -14,6 +14,7 @@ disk error) is a `RunDirError` naming it, never a raw zip, pickle or JSON error.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 import json
@@ -24,6 +25,7 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_gripper import controller_genes as cg
 from mjx_gripper.fitness import Outcome
 from mjx_gripper.genome import Genome
 from mjx_gripper.io import atomic
@@ -49,15 +51,24 @@ def damaged(path: Path, error: BaseException | str) -> RunDirError:
 
 
 def _genome_arrays(prefix: str, g: Genome) -> dict[str, np.ndarray]:
-    return {f"{prefix}_active": np.asarray(g.active, bool),
-            f"{prefix}_length": np.asarray(g.length, np.float32),
-            f"{prefix}_height": np.asarray(g.height, np.float32)}
+    arrays = {f"{prefix}_active": np.asarray(g.active, bool),
+              f"{prefix}_length": np.asarray(g.length, np.float32),
+              f"{prefix}_height": np.asarray(g.height, np.float32)}
+    if g.controller is not None:  # the evolved controller's genes
+        for f in dataclasses.fields(g.controller):
+            arrays[f"{prefix}_controller_{f.name}"] = np.asarray(getattr(g.controller, f.name))
+    return arrays
 
 
 def _genome(arrays: Any, prefix: str) -> Genome:
+    controller = None
+    names = [f.name for f in dataclasses.fields(cg.ControllerGenes)]
+    if f"{prefix}_controller_{names[0]}" in arrays.files:
+        controller = cg.ControllerGenes(**{
+            n: jnp.asarray(arrays[f"{prefix}_controller_{n}"]) for n in names})
     return Genome(active=jnp.asarray(arrays[f"{prefix}_active"]),
                   length=jnp.asarray(arrays[f"{prefix}_length"]),
-                  height=jnp.asarray(arrays[f"{prefix}_height"]))
+                  height=jnp.asarray(arrays[f"{prefix}_height"]), controller=controller)
 
 
 def _check_zip(path: Path) -> None:
