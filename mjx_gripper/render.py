@@ -14,6 +14,13 @@ the physics state every control period) and drawn with MuJoCo's offscreen render
 The drawing model is the same scene with a chequered floor and softer lights added; those
 change no physics, so the recorded states apply to it unchanged.
 
+An evolved controller (`controller.kind = "evolved"`, `genome.controller`) is simulated with the
+hand's own genes. A block whose genes stop it once it has touched the object (`press` False)
+is drawn in STOPPED_RGBA (green) in every frame where it has stopped, and the filmstrip says
+so ("green: stopped on touch"; each panel counts them). "Stopped" is read from the recording,
+not recomputed: its servo's velocity target (the recorded ctrl) is exactly 0 while the hand
+closes (`stopped_blocks`). Under the script no block ever stops and the pictures are as before.
+
 OpenGL: MuJoCo picks its GL back end (`MUJOCO_GL`) once, when `mujoco` is first imported, and a
 process that has imported it cannot switch. `render_run` therefore draws in a fresh Python
 process (`python -m mjx_gripper.render`), trying `MUJOCO_GL=egl` first (headless; Mesa's
@@ -35,11 +42,14 @@ import numpy as np
 
 from .io import atomic
 from .io.run_dir import RunDir
+from .types import MAX_DEPTH, N_SLOTS
 
 GL_BACKENDS = ("egl", "osmesa")
 EXIT_NO_GL = 3  # the child's exit status when it cannot make an OpenGL context
 WIDTH, HEIGHT = 640, 480  # px, the scene's offscreen buffer (scene.build_spec)
 MID_LIFT = 0.6  # the main frame: this far through the lift
+STOPPED_RGBA = (0.2, 0.75, 0.3, 1.0)  # a block stopped on touch (blocks are yellow, palm blue)
+STOPPED_NOTE = "green: stopped on touch"
 
 
 def render_run(run_dir: str | Path, out: str | Path | None = None, filmstrip: bool = True,
@@ -94,15 +104,20 @@ def filmstrip_path(out: str | Path) -> Path:
 
 
 def simulate_hand(cfg, genome, angle: float, offset=(0.0, 0.0)) -> dict[str, Any]:
-    """One hand in one sample on MuJoCo C, recorded every control period.
+    """One hand in one sample on MuJoCo C, recorded every control period; an evolved hand
+    (`genome.controller` not None) runs its own controller genes, otherwise the script.
 
     The model holds only the hand's active blocks (`scene.build_hand_sensor_model`); a hand
     with no block at all runs on the superset with every block parked (the model the
     evolution evaluated), since the reduced model of an empty hand has no contact sensors.
 
     Returns dict: model (the simulated MjModel), idx, reduced (bool, the hand-only model),
-    states float64[K, nstate] (full physics), times float[K] s, outcome (Outcome, [1]).
+    states float64[K, nstate] (full physics), ctrls float64[K, nu] (the controls of each
+    period), times float[K] s, outcome (Outcome, [1]), stopped bool[K, 5, 3]
+    (`stopped_blocks`).
     """
+    import jax
+
     from .backends.mujoco_c import MujocoC
     from .scene import build_hand_sensor_model
     from .worlds import as_worlds
@@ -117,16 +132,41 @@ def simulate_hand(cfg, genome, angle: float, offset=(0.0, 0.0)) -> dict[str, Any
     else:
         model, idx = roll.hand_model(active, length, height, np.float32(1.0)), roll.idx
     record: list = []
+    genes = None if genome.controller is None else jax.tree.map(
+        lambda x: np.asarray(x)[None], genome.controller)  # one world: a leading axis of 1
     world = as_worlds(active[None], length[None], height[None], [angle],
-                      np.reshape(offset, (1, 2)), [1.0], [idx.gap])
+                      np.reshape(offset, (1, 2)), [1.0], [idx.gap], genes)
     try:
         outcome = roll.simulate_models([model], idx, world, record=record)
     finally:
         roll.close()
     states = np.stack([s[0] for s, _ in record])
+    ctrls = np.stack([c[0] for _, c in record])
     dt = cfg.controller.control_substeps * cfg.world.timestep
-    return {"model": model, "idx": idx, "reduced": reduced, "states": states,
-            "times": np.arange(len(record)) * dt, "outcome": outcome}
+    return {"model": model, "idx": idx, "reduced": reduced, "states": states, "ctrls": ctrls,
+            "times": np.arange(len(record)) * dt, "outcome": outcome,
+            "stopped": stopped_blocks(ctrls, idx, active)}
+
+
+def stopped_blocks(ctrls: np.ndarray, idx, active) -> np.ndarray:
+    """bool[K, 5, 3]: the active blocks stopped on touch in each recorded control period.
+
+    From the recorded controls `ctrls` [K, nu] alone: while the hand opens every active
+    block's servo is driven outward (ctrl < 0); while it closes a block's ctrl is its closing
+    speed (> 0: `controller.speed_range` starts above 0, the script's joint_speed too) unless
+    it has stopped on touch, when the evolved controller sets it to exactly 0. So a block is
+    stopped where the hand closes (no active block's ctrl is negative) and its ctrl is 0.
+    """
+    ctrls = np.asarray(ctrls, np.float64)
+    active = np.asarray(active, bool)
+    act = np.asarray(idx.block_actuator)
+    if ctrls.ndim != 2 or active.shape != act.shape:
+        raise ValueError(f"stopped_blocks takes ctrls [K, nu] and an active mask {act.shape}, "
+                         f"got {ctrls.shape} and {active.shape}")
+    present = active & (act >= 0)  # a block of the hand that the model holds
+    block_ctrl = np.where(present, ctrls[:, np.where(present, act, 0)], 0.0)  # [K, 5, 3]
+    closing = ~np.any(present & (block_ctrl < 0), axis=(1, 2))
+    return present & closing[:, None, None] & (block_ctrl == 0.0)
 
 
 def key_frames(sim: dict[str, Any], cfg) -> dict[str, int]:
@@ -215,10 +255,29 @@ def _camera(lo: np.ndarray, hi: np.ndarray):
     return cam
 
 
+def block_geoms(model) -> np.ndarray:
+    """int[5, 3]: the drawing model's block geoms by name (`block_<slot>_<depth>`), -1 where
+    the model has no such block."""
+    import mujoco
+
+    return np.array([[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"block_{s}_{d}")
+                      for d in range(MAX_DEPTH)] for s in range(N_SLOTS)])
+
+
+def paint_stopped(model, geoms: np.ndarray, base_rgba: np.ndarray, stopped) -> None:
+    """Sets the block geoms' colours in `model` for one frame: STOPPED_RGBA for the blocks
+    `stopped` (bool[5, 3]), their own colour (`base_rgba` [ngeom, 4]) for the others."""
+    stopped = np.asarray(stopped, bool)
+    ids = geoms[geoms >= 0]
+    model.geom_rgba[ids] = base_rgba[ids]
+    model.geom_rgba[geoms[stopped & (geoms >= 0)]] = STOPPED_RGBA
+
+
 def render_frames(cfg, genome, sim: dict[str, Any], frames: Sequence[int],
                   width: int = WIDTH, height: int = HEIGHT) -> list[np.ndarray]:
     """RGB images uint8[H, W, 3] of the recorded states `frames`, all from one camera that
-    sees the hand and the object in every one of them (needs a GL context)."""
+    sees the hand and the object in every one of them (needs a GL context). Blocks stopped on
+    touch in a frame (`sim['stopped']`) are drawn in STOPPED_RGBA."""
     import mujoco
 
     if sim["reduced"]:
@@ -242,9 +301,13 @@ def render_frames(cfg, genome, sim: dict[str, Any], frames: Sequence[int],
     boxes = [_bounds(d, sim["idx"]) for d in datas]
     cam = _camera(np.min([b[0] for b in boxes], 0), np.max([b[1] for b in boxes], 0))
     renderer = mujoco.Renderer(model, height, width)
+    geoms, base_rgba = block_geoms(model), model.geom_rgba.copy()
+    stopped = sim.get("stopped")
     images = []
     try:
-        for data in datas:
+        for k, data in zip(frames, datas, strict=True):
+            if stopped is not None:
+                paint_stopped(model, geoms, base_rgba, stopped[k])
             renderer.update_scene(data, camera=cam)
             images.append(renderer.render().copy())
     finally:
@@ -252,7 +315,8 @@ def render_frames(cfg, genome, sim: dict[str, Any], frames: Sequence[int],
     return images
 
 
-def _save_png(path: Path, image: np.ndarray) -> Path:
+def _save_png(path: Path, image: np.ndarray, note: str | None = None) -> Path:
+    """The image as a PNG of its own size; `note`, if given, in its top left corner."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -262,6 +326,9 @@ def _save_png(path: Path, image: np.ndarray) -> Path:
     ax = fig.add_axes((0, 0, 1, 1))
     ax.imshow(image)
     ax.set_axis_off()
+    if note:
+        ax.text(0.02, 0.97, note, transform=ax.transAxes, ha="left", va="top", fontsize=9,
+                bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"})
     return atomic.write_with(path, lambda fh: fig.savefig(fh, format="png", dpi=100))
 
 
@@ -298,7 +365,9 @@ def render_hand(cfg, genome, out: str | Path, filmstrip: bool = True,
     outcome = CLASS_NAMES[int(classify(sim["outcome"], cfg)[0])]
     order = ("appear", "contact", "mid_lift", "end")
     images = render_frames(cfg, genome, sim, [frames[k] for k in order])
-    written = [_save_png(out, images[2])]
+    evolved = genome.controller is not None
+    written = [_save_png(out, images[2], stopped_note(sim, frames["mid_lift"], genome)
+                         if evolved else None)]
     if filmstrip:
         t = sim["times"]
         names = {"appear": "object appears", "contact": "first contact",
@@ -306,8 +375,18 @@ def render_hand(cfg, genome, out: str | Path, filmstrip: bool = True,
         titles = [f"{names[k]} (t = {t[frames[k]]:.2f} s)" for k in order]
         head = (f"{describe(genome)}; {cfg.object.size} {cfg.object.shape} at "
                 f"{angle_deg:g} deg: {outcome}")
+        if evolved:  # the script never stops a block: its filmstrip stays as it was
+            titles = [f"{title}, {int(sim['stopped'][frames[k]].sum())} stopped"
+                      for title, k in zip(titles, order, strict=True)]
+            head += f"\n{STOPPED_NOTE}"
         written.append(_save_filmstrip(filmstrip_path(out), images, titles, head))
     return written
+
+
+def stopped_note(sim: dict[str, Any], frame: int, genome) -> str:
+    """The single picture's legend: 'green: stopped on touch (3 of 12 blocks)'."""
+    n = int(np.asarray(genome.active, bool).sum())
+    return f"{STOPPED_NOTE} ({int(sim['stopped'][frame].sum())} of {n} blocks)"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -20,6 +20,12 @@ A sweep directory holds run directories `<shape>-<size>/seed-<k>/` (sweep.py, ev
 4. writes `report.md`: our numbers beside the thesis's (28% / 39% / 33% of hands held in all /
    some / no samples; per object, the share of hands held in all samples: spheres 93%,
    capsules 17%, rectangles 3%, cylinders 0%).
+
+A run evolved with `controller.kind = "evolved"` has a best hand with its own controller
+(`genome.controller`, restored from best_genome.json): its `hand` cell (`genome.describe`) ends
+with the controller's one-line summary, and report.md's section 'Evolved controllers' lists
+each such hand's genes per block (closing speed, the three torque caps in N m and as a share of
+the block's stall cap, press or stop on touch) and its lift rule (`controller_rows`).
 """
 
 from __future__ import annotations
@@ -34,7 +40,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from . import controller_genes as cg
 from .config import SHAPES, SIZES, Config
+from .controller import stall_caps
 from .fitness import CLASS_NAMES
 from .genome import Genome, describe, num_blocks, stack
 from .io import atomic
@@ -55,6 +63,7 @@ from .scenario_plots import SHAPE_NAMES
 from .scenarios import Evaluators, load_run, world_key
 from .tables import read_csv, write_csv
 from .trials import SCENARIOS, training_angles
+from .types import MAX_DEPTH, N_SLOTS
 
 CATEGORY_COLORS = {ALL: "#2e9d4f", SOME: "#f0a030", NONE: "#b8b8b8"}
 SIZE_COLORS = {"small": "#8fb3d9", "medium": "#3f7fbf", "large": "#1f3f73"}
@@ -391,6 +400,58 @@ def _count(hands, cat) -> str:
     return f"{_pct(n / len(hands)) if hands else 'n/a'} ({n}/{len(hands)})"
 
 
+CONTROLLER_HEADER = ["| slot | depth | speed (rad/s) | close cap (N m) | hold cap (N m) | "
+                     "lift cap (N m) | on touch |", "|---|---|---|---|---|---|---|"]
+
+
+def controller_rows(cfg: Config, genome: Genome) -> list[dict[str, Any]]:
+    """One row per active block of an evolved hand's controller, slot then depth: speed
+    (rad/s), the close / hold / lift torque caps in N m (`<phase>_nm`) and as a fraction of
+    the block's stall cap (`<phase>_frac`), on_touch ('press' or 'stop'). Empty under the
+    script (genome.controller None)."""
+    if genome.controller is None:
+        return []
+    active = np.asarray(genome.active, bool)
+    if active.shape != (N_SLOTS, MAX_DEPTH):
+        raise ValueError(f"controller_rows takes one genome [{N_SLOTS}, {MAX_DEPTH}], got "
+                         f"{active.shape}")
+    genes = genome.controller
+    stall = stall_caps(cfg).reshape(N_SLOTS, MAX_DEPTH)
+    rows = []
+    for s, d in zip(*np.nonzero(active), strict=True):
+        frac = {p: float(np.asarray(getattr(genes, p))[s, d]) for p in cg.PHASES}
+        rows.append({"slot": int(s), "depth": int(d),
+                     "speed": float(np.asarray(genes.speed)[s, d]),
+                     **{f"{p}_nm": frac[p] * float(stall[s, d]) for p in cg.PHASES},
+                     **{f"{p}_frac": frac[p] for p in cg.PHASES},
+                     "on_touch": "press" if bool(np.asarray(genes.press)[s, d]) else "stop"})
+    return rows
+
+
+def controller_markdown(runs: Sequence[Run]) -> list[str]:
+    """report.md's 'Evolved controllers' section: per evolved run, its best hand's lift rule
+    and a table of its blocks' genes (`controller_rows`); no lines if no run has one."""
+    evolved = [r for r in runs if r.genome.controller is not None]
+    if not evolved:
+        return []
+    lines = ["", "## Evolved controllers (`controller.kind = \"evolved\"`)", "",
+             "Each best hand's own controller: per block its closing speed, its torque cap "
+             "while closing, once it has touched the object (hold) and from the lift on, in "
+             "N m (and as a share of the block's stall cap, world.torque / depth), and what it "
+             "does once it has touched: press (keeps pushing) or stop (holds its angle)."]
+    for r in evolved:
+        active = np.asarray(r.genome.active, bool)
+        lines += ["", f"### {r.size} {SHAPE_NAMES[r.shape]}, seed {r.seed}", "",
+                  f"{cg.describe(r.genome.controller, active)} (`{r.path}`)", "",
+                  *CONTROLLER_HEADER]
+        for row in controller_rows(r.cfg, r.genome):
+            caps = " | ".join(f"{row[f'{p}_nm']:.3f} ({row[f'{p}_frac']:.0%})"
+                              for p in cg.PHASES)
+            lines.append(f"| {row['slot']} | {row['depth']} | {row['speed']:.2f} | {caps} | "
+                         f"{row['on_touch']} |")
+    return lines
+
+
 def report_markdown(sweep_dir: Path, runs: Sequence[Run], hands: Sequence[dict[str, Any]],
                     robustness: dict[str, list[dict[str, Any]]], figures: Sequence[str],
                     stale: Sequence[Run] = ()) -> str:
@@ -472,6 +533,7 @@ def report_markdown(sweep_dir: Path, runs: Sequence[Run], hands: Sequence[dict[s
     for h in hands:
         lines.append(f"| {SHAPE_NAMES[h['shape']]} | {h['size']} | {h['seed']} | {h['hand']} | "
                      f"{h['fitness']:.1f} | {h['outcomes']} | {CATEGORY_LABELS[h['category']]} |")
+    lines += controller_markdown(runs)
     if robustness:
         lines += ["", "## Robustness (thesis ch. 5): share of trials held", "",
                   "| object | size | seed | " + " | ".join(SCENARIOS) + " |",

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import mujoco
 import numpy as np
 import pytest
 
+from mjx_gripper import controller_genes as cg
 from mjx_gripper.config import load_config
 from mjx_gripper.genome import empty_genome, from_fingers, index, num_blocks, random_population
 from mjx_gripper.io.mjcf_export import hand_mjcf
@@ -136,3 +139,66 @@ def test_a_batch_is_refused():
     cfg = load_config()
     with pytest.raises(ValueError, match="one genome"):
         hand_mjcf(cfg, random_population(jax.random.key(0), cfg, 2))
+
+
+def evolved_hand(cfg, genome, key=7):
+    """`genome` with random evolved controller genes, some blocks stopping on touch."""
+    genes = cg.random_genes(jax.random.key(key), genome.active, cfg)
+    press = np.asarray(genes.press).copy()
+    press[0, 0], press[2, 0] = True, False  # MIXED: one block presses, one stops at least
+    return dataclasses.replace(genome, controller=cg.canonical(
+        dataclasses.replace(genes, press=press), genome.active))
+
+
+def test_an_evolved_hand_carries_its_controller():
+    """Servo force ranges at the close-phase caps; per block numeric [speed, close, hold, lift
+    N m, press]; the lift rule; a text naming every block press or stop."""
+    cfg = load_config(overrides={"controller.kind": "evolved"})
+    genome = evolved_hand(cfg, MIXED)
+    genes, active = genome.controller, np.asarray(genome.active)
+    model = mujoco.MjModel.from_xml_string(hand_mjcf(cfg, genome))
+    assert model.nnumeric == int(active.sum()) + 1 and model.ntext == 1
+    text = model.text_data[model.text_adr[0]:model.text_adr[0] + model.text_size[0] - 1]
+    assert text.decode().startswith("mjx_gripper evolved controller")
+    for s in range(N_SLOTS):
+        for d in range(MAX_DEPTH):
+            n = named(model, mujoco.mjtObj.mjOBJ_NUMERIC, f"controller_{s}_{d}")
+            assert (n >= 0) == bool(active[s, d]), (s, d)
+            if not active[s, d]:
+                continue
+            stall = cfg.world.torque / (d + 1)
+            caps = [float(np.asarray(getattr(genes, p))[s, d]) * stall for p in cg.PHASES]
+            press = bool(np.asarray(genes.press)[s, d])
+            expected = [float(np.asarray(genes.speed)[s, d]), *caps, float(press)]
+            adr, size = model.numeric_adr[n], model.numeric_size[n]
+            np.testing.assert_allclose(model.numeric_data[adr:adr + size], expected, rtol=1e-5)
+            a = named(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"servo_{s}_{d}")
+            np.testing.assert_allclose(model.actuator_forcerange[a], [-caps[0], caps[0]],
+                                       rtol=1e-5)
+            assert f"{s}_{d}: " in text.decode()
+            assert caps[0] < stall + 1e-9  # never above the stall cap
+    assert "press" in text.decode() and "stop" in text.decode()
+    n = named(model, mujoco.mjtObj.mjOBJ_NUMERIC, "controller_lift")
+    adr = model.numeric_adr[n]
+    np.testing.assert_allclose(model.numeric_data[adr:adr + 2],
+                               [float(genes.lift_delay), float(genes.lift_blocks)], rtol=1e-5)
+    lift = named(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "lift")
+    assert not model.actuator_forcelimited[lift]  # the slide's servo is not the controller's
+
+
+def test_the_scripts_export_has_no_controller():
+    """Under the script: no custom elements and every servo at its stall cap, as before."""
+    cfg = load_config()
+    xml = hand_mjcf(cfg, MIXED)
+    assert "<custom" not in xml and "controller" not in xml
+    model = mujoco.MjModel.from_xml_string(xml)
+    assert model.nnumeric == model.ntext == 0
+    for s, d in zip(*np.nonzero(np.asarray(MIXED.active)), strict=True):
+        a = named(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"servo_{s}_{d}")
+        t = cfg.world.torque / (d + 1)
+        np.testing.assert_allclose(model.actuator_forcerange[a], [-t, t])
+    # the script's genes as an evolved controller: the same body, the same stall caps
+    evolved = dataclasses.replace(MIXED, controller=cg.script_genes(cfg, MIXED.active))
+    with_genes = mujoco.MjModel.from_xml_string(hand_mjcf(cfg, evolved))
+    np.testing.assert_allclose(with_genes.actuator_forcerange, model.actuator_forcerange,
+                               rtol=1e-6)

@@ -1,14 +1,29 @@
 """Rendering the best hand (render.py): offscreen PNGs of a real (tiny) run, key frames."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from matplotlib.image import imread
 
+from mjx_gripper import controller_genes as cg
 from mjx_gripper import runner
-from mjx_gripper.config import load_config
-from mjx_gripper.genome import Genome
+from mjx_gripper.config import load_config, to_toml
+from mjx_gripper.genome import Genome, save_json
+from mjx_gripper.io import atomic
+from mjx_gripper.io.run_dir import RunDir
 from mjx_gripper.reference import load_reference_hands
-from mjx_gripper.render import filmstrip_path, key_frames, render_run, simulate_hand
+from mjx_gripper.render import (
+    STOPPED_RGBA,
+    block_geoms,
+    drawing_spec,
+    filmstrip_path,
+    key_frames,
+    paint_stopped,
+    render_run,
+    simulate_hand,
+    stopped_blocks,
+)
 
 # 1200 steps (1.08 s): the lift starts within the episode, so 'mid-lift' is a lift frame
 TINY = {"object.shape": "sphere", "object.size": "medium", "world.num_steps": 1200,
@@ -77,3 +92,98 @@ def test_cli_render(run_dir, tmp_path, capsys):
     assert main(["render", "--run", str(run_dir), "--out", str(out), "--no-filmstrip"]) == 0
     assert out.exists() and f"wrote {out}" in capsys.readouterr().out
     assert main(["render", "--run", str(tmp_path / "missing")]) == 2
+
+
+# ------------------------------------------------------------ the evolved controller
+
+
+def stopping_hand(cfg) -> Genome:
+    """The reference hand 'medium_sphere' with the script's genes, except that every block
+    stops once it has touched the object (press False)."""
+    h = load_reference_hands()["medium_sphere"]
+    genes = dataclasses.replace(cg.script_genes(cfg, h.active), press=np.zeros((5, 3), bool))
+    return Genome(h.active, h.length, h.height, cg.canonical(genes, h.active))
+
+
+def green_share(img: np.ndarray) -> float:
+    """Share of pixels that look like a stopped block (STOPPED_RGBA, green)."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return float(((g > 0.35) & (g > 1.5 * r) & (g > 1.5 * b)).mean())
+
+
+def test_stopped_blocks_come_from_the_recorded_controls():
+    """On the medium sphere the hand touches it: some blocks stop (a servo target of 0) and
+    stay stopped; they are blocks of the hand; under the script none ever stops."""
+    cfg = load_config(overrides={**TINY, "world.num_steps": 600, "controller.kind": "evolved"})
+    genome = stopping_hand(cfg)
+    sim = simulate_hand(cfg, genome, 0.0)
+    stopped = sim["stopped"]
+    assert sim["outcome"].touched[0]
+    assert stopped.shape == (len(sim["states"]), 5, 3) and sim["ctrls"].shape[0] == len(stopped)
+    assert stopped[-1].any() and not stopped[0].any()
+    assert not (stopped & ~np.asarray(genome.active)).any()
+    assert np.all(stopped[1:] >= stopped[:-1])  # a block that stopped stays stopped
+    act = sim["idx"].block_actuator
+    s, d = np.nonzero(stopped[-1])
+    assert np.all(sim["ctrls"][-1, act[s, d]] == 0.0)
+    script = load_config(overrides={**TINY, "world.num_steps": 600})
+    h = load_reference_hands()["medium_sphere"]
+    plain = simulate_hand(script, Genome(h.active, h.length, h.height), 0.0)
+    assert plain["outcome"].touched[0] and not plain["stopped"].any()
+
+
+def test_stopped_blocks_read_only_a_closing_hands_blocks():
+    """Opening (ctrl < 0) is not stopping; a 0 of a block the model lacks is not either."""
+    cfg = load_config(overrides={**TINY, "world.num_steps": 100})
+    h = load_reference_hands()["medium_sphere"]
+    sim = simulate_hand(cfg, Genome(h.active, h.length, h.height), 0.0)
+    idx, active = sim["idx"], np.asarray(h.active)
+    ctrls = np.repeat(sim["ctrls"][-1:], 3, axis=0)
+    act = idx.block_actuator
+    ctrls[0, act[active]] = -cfg.controller.joint_speed  # opening
+    ctrls[0, act[1, 1]] = 0.0
+    ctrls[1, act[1, 1]] = 0.0  # closing, one block stopped
+    got = stopped_blocks(ctrls, idx, active)
+    assert not got[0].any() and not got[2].any()
+    assert np.argwhere(got[1]).tolist() == [[1, 1]]
+    with pytest.raises(ValueError, match="stopped_blocks takes"):
+        stopped_blocks(ctrls[0], idx, active)
+
+
+def test_paint_stopped_colours_the_stopped_blocks_only():
+    """The drawing model's block colours for one frame, reset for the next (no GL needed)."""
+    cfg = load_config(overrides=TINY)
+    genome = stopping_hand(cfg)
+    model = drawing_spec(cfg, genome).compile()
+    geoms, base = block_geoms(model), model.geom_rgba.copy()
+    assert np.array_equal(geoms >= 0, np.asarray(genome.active))
+    stopped = np.zeros((5, 3), bool)
+    stopped[1, 1] = stopped[3, 0] = True
+    paint_stopped(model, geoms, base, stopped)
+    np.testing.assert_allclose(model.geom_rgba[geoms[stopped]], [STOPPED_RGBA] * 2)
+    others = np.ones(model.ngeom, bool)
+    others[geoms[stopped]] = False
+    np.testing.assert_array_equal(model.geom_rgba[others], base[others])
+    paint_stopped(model, geoms, base, np.zeros((5, 3), bool))
+    np.testing.assert_array_equal(model.geom_rgba, base)
+
+
+@pytest.mark.slow  # two GL processes: the slower tier
+def test_an_evolved_hand_renders_its_stopped_blocks(tmp_path):
+    """A run directory holding the stopping hand: its picture shows stopped (green) blocks
+    and its filmstrip is written; the same body under the script shows none."""
+    pictures = {}
+    for kind in ("evolved", "script"):
+        cfg = load_config(overrides={**TINY, "controller.kind": kind})
+        rd = RunDir(tmp_path / kind)
+        rd.path.mkdir()
+        atomic.write_text(rd.config_path, to_toml(cfg))
+        genome = stopping_hand(cfg)
+        save_json(rd.best_genome_path, genome if kind == "evolved"
+                  else dataclasses.replace(genome, controller=None))
+        out = tmp_path / f"{kind}.png"
+        assert render_run(rd.path, out) == [out, filmstrip_path(out)]
+        pictures[kind] = imread(out)[..., :3]
+    assert green_share(pictures["evolved"]) > 0.002, "no stopped block drawn"
+    assert green_share(pictures["script"]) < 1e-4
+    assert colour_shares(pictures["evolved"])[1] > 0.002  # the other blocks stay yellow

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import TINY_OVERRIDES
 
 from mjx_gripper.config import SHAPES, SIZES, load_config
 from mjx_gripper.fitness import CLASS_NAMES
@@ -202,3 +203,50 @@ def test_sweep_in_two_worker_processes_equals_one_process(sweep, tmp_path):
                       out_dir=tmp_path, backend="mujoco", report=False,
                       progress=lambda _: None, workers=2)
     assert [r.status for r in again.runs] == ["skipped", "skipped"]
+
+
+def test_report_shows_an_evolved_hands_controller(tmp_path):
+    """A tiny evolved run (controller.kind = "evolved"): its best hand's row carries the
+    controller summary, and report.md tables its genes per block in N m and shares of the
+    stall cap, as best_genome.json has them."""
+    import mujoco
+
+    from mjx_gripper import controller_genes as cg
+    from mjx_gripper.genome import describe, num_blocks
+    from mjx_gripper.report import controller_rows, find_runs
+
+    overrides = {**TINY_OVERRIDES, "controller.kind": "evolved", "ga.num_generations": 2}
+    result = run_sweep(objects=["sphere"], sizes=["medium"], seeds=1, overrides=overrides,
+                       out_dir=tmp_path, backend="mujoco", progress=lambda _: None)
+    (run,) = find_runs(tmp_path)
+    genes, active = run.genome.controller, np.asarray(run.genome.active)
+    assert genes is not None  # best_genome.json restored the controller
+    summary = cg.describe(genes, active)
+    (hand,) = read_csv(tmp_path / "hands.csv")
+    assert hand["hand"] == describe(run.genome) and hand["hand"].endswith(summary)
+    text = result.report.read_text()
+    assert "## Evolved controllers" in text and "### medium sphere, seed 0" in text
+    assert f"| {describe(run.genome)} |" in text and f"{summary} (`{run.path}`)" in text
+    rows = controller_rows(run.cfg, run.genome)
+    assert len(rows) == int(num_blocks(run.genome))
+    xml = mujoco.MjModel.from_xml_path(str(run.path / "best_hand.xml"))  # io/mjcf_export.py
+    assert xml.nnumeric == len(rows) + 1 and xml.ntext == 1
+    for row in rows:
+        s, d = row["slot"], row["depth"]
+        stall = run.cfg.world.torque / (d + 1)
+        for phase in cg.PHASES:
+            frac = float(np.asarray(getattr(genes, phase))[s, d])
+            assert row[f"{phase}_frac"] == frac
+            assert row[f"{phase}_nm"] == pytest.approx(frac * stall)
+        caps = " | ".join(f"{row[f'{p}_nm']:.3f} ({row[f'{p}_frac']:.0%})" for p in cg.PHASES)
+        press = bool(np.asarray(genes.press)[s, d])
+        assert (f"| {s} | {d} | {float(np.asarray(genes.speed)[s, d]):.2f} | {caps} | "
+                f"{'press' if press else 'stop'} |") in text
+
+
+def test_script_hands_have_no_controller_section(sweep):
+    from mjx_gripper.report import controller_rows, find_runs
+
+    result, _, _ = sweep
+    assert "Evolved controllers" not in result.report.read_text()
+    assert all(controller_rows(r.cfg, r.genome) == [] for r in find_runs(result.out_dir))

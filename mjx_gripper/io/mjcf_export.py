@@ -8,6 +8,19 @@ holds the script's start configuration (palm hinges open, slide at sample 0's st
 The thesis profile's world damping (`physics.linear_damping`, `angular_damping`) is put on the
 compiled model's dofs (`scene.with_world_damping`: the object's free joint needs one value per
 dof, which MJCF cannot say) and is not in the file; its contact parameters are.
+
+An evolved hand (`genome.controller`, `controller.kind = "evolved"`) carries its controller in
+the file, since MJCF has no place for a reactive controller itself (`_add_controller`):
+
+- each block's servo `forcerange` is its close-phase cap (the `close` gene x the block's stall
+  cap, world.torque / depth), the cap it closes with until it touches the object;
+- `<custom>` holds, per block, `<numeric name="controller_<slot>_<depth>">` = [closing speed
+  rad/s, torque cap N m while closing, once it touched, from the lift on, on touch: 1 press /
+  0 stop], `<numeric name="controller_lift">` = [lift delay s, blocks that must have touched],
+  and `<text name="controller">`, the same in words.
+
+Whoever drives the file runs the rule (controller.py, `reactive_step`); the script's export is
+as it always was (the servos at their stall caps, no `<custom>`).
 """
 
 from __future__ import annotations
@@ -15,8 +28,10 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from mjx_gripper import controller_genes as cg
 from mjx_gripper import objects
 from mjx_gripper.config import Config
+from mjx_gripper.controller import stall_caps
 from mjx_gripper.genome import Genome, canonicalize
 from mjx_gripper.samples import training_samples
 from mjx_gripper.scene import build_spec
@@ -35,7 +50,58 @@ def hand_spec(cfg: Config, genome: Genome) -> mujoco.MjSpec:
     spec = build_spec(cfg, hand)
     spec.modelname = f"mjx_gripper_hand_{cfg.object.shape}_{cfg.object.size}"
     _place_object(spec, cfg)
+    if g.controller is not None:
+        _add_controller(spec, cfg, g.controller, active)
     return spec
+
+
+def controller_numbers(cfg: Config, genes: cg.ControllerGenes, active) -> dict[str, list[float]]:
+    """The evolved controller as the file's numerics (module doc), by name: per active block
+    `controller_<slot>_<depth>` [speed rad/s, close, hold, lift caps N m, press 1 / stop 0],
+    and `controller_lift` [lift delay s, lift blocks]."""
+    active = np.asarray(active, bool)
+    stall = stall_caps(cfg).reshape(N_SLOTS, MAX_DEPTH)
+    field = {name: np.asarray(getattr(genes, name), np.float64)
+             for name in (*cg.BLOCK_GENES, "press")}
+    numbers = {}
+    for s, d in zip(*np.nonzero(active), strict=True):
+        numbers[f"controller_{s}_{d}"] = [
+            float(field["speed"][s, d]),
+            *(float(field[p][s, d] * stall[s, d]) for p in cg.PHASES),
+            float(field["press"][s, d] != 0)]
+    numbers["controller_lift"] = [float(np.asarray(genes.lift_delay)),
+                                  float(np.asarray(genes.lift_blocks))]
+    return numbers
+
+
+def controller_text(cfg: Config, genes: cg.ControllerGenes, active) -> str:
+    """The evolved controller in words (the file's `<text name="controller">`)."""
+    numbers = controller_numbers(cfg, genes, active)
+    blocks = "; ".join(
+        f"{name.removeprefix('controller_')}: {v[0]:.3g} rad/s, caps {v[1]:.3g} / {v[2]:.3g} / "
+        f"{v[3]:.3g} N m, {'press' if v[4] else 'stop'}"
+        for name, v in numbers.items() if name != "controller_lift")
+    return ("mjx_gripper evolved controller (controller.kind = evolved). Each block closes at "
+            "its speed with its torque cap while closing, once it touched the object, and from "
+            "the lift on (the servo forcerange here is the closing cap; while the hand opens "
+            "the full stall cap), then on touch keeps pushing (press) or holds its angle "
+            f"(stop). Lift: {cg.describe(genes, active)}. Numerics controller_<slot>_<depth> = "
+            "[speed rad/s, close N m, hold N m, lift N m, press 1 / stop 0], controller_lift = "
+            f"[lift delay s, lift blocks (the gene; at most the hand's active blocks count)]. "
+            f"Blocks (slot_depth): {blocks}.")
+
+
+def _add_controller(spec: mujoco.MjSpec, cfg: Config, genes: cg.ControllerGenes,
+                    active: np.ndarray) -> None:
+    """Writes the evolved controller into `spec` (module doc): servo force ranges at the
+    close-phase caps, and the genes as `<custom>` numerics and text."""
+    numbers = controller_numbers(cfg, genes, active)
+    for s, d in zip(*np.nonzero(active), strict=True):
+        cap = numbers[f"controller_{s}_{d}"][1]
+        spec.actuator(f"servo_{s}_{d}").forcerange = [-cap, cap]
+    for name, data in numbers.items():
+        spec.add_numeric(name=name, data=data)
+    spec.add_text(name="controller", data=controller_text(cfg, genes, active))
 
 
 def _sample0(cfg: Config):
