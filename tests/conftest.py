@@ -52,7 +52,7 @@ def tiny_evaluator():
 
 @pytest.fixture(scope="session")
 def mjx_large_sphere():
-    """The core tier's one MJX rollout: the large sphere at the full 4000 steps on the JAX
+    """One MJX rollout of the slower tier: the large sphere at the full 4000 steps on the JAX
     backend, shared by every test that sends it 4 worlds (one trace and compile per session)."""
     from mjx_gripper.config import ObjectConfig
     from mjx_gripper.evaluation import Evaluator
@@ -64,10 +64,11 @@ def mjx_large_sphere():
 
 
 # ------------------------------------------------------------ test tiers (README, "More commands")
-# `make test` runs the core tier: everything not marked slow (the core, the MuJoCo C backend and
-# one shared MJX compile). `pytest --all` adds the tests marked slow: MuJoCo Warp, sharding over
-# two devices, MJX inertness, the notebook, the pictures and the long MJX physics checks
-# (`make test-all` runs the slow ones only; `.ci/run` runs both tiers).
+# `make test` runs the core tier: everything not marked slow (the core, the MuJoCo C backend, the
+# MJX servo step). `pytest --all` adds the tests marked slow: every MJX rollout compile (the
+# reference hands, an evolution, agreement with MuJoCo C, the evolved controller), MuJoCo Warp,
+# sharding over two devices, MJX inertness, the notebook and the pictures (`make test-all` runs
+# the slow ones only; `.ci/run` runs both tiers).
 def pytest_addoption(parser):
     parser.addoption("--all", action="store_true",
                      help="also run the tests marked slow (the slower tier)")

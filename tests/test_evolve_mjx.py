@@ -1,13 +1,15 @@
 """The evolution on the MJX backend (JAX's CPU device): later generations reuse the compiled
-rollout. It shares the core tier's one MJX rollout (conftest.mjx_large_sphere: the large sphere,
-4 worlds, 4000 steps) with tests/test_physics_mjx.py."""
+rollout. It shares the slower tier's large-sphere MJX rollout (conftest.mjx_large_sphere: 4
+worlds, 4000 steps) with tests/test_physics_mjx.py."""
 
 import numpy as np
+import pytest
 
 from mjx_gripper import runner
 from mjx_gripper.config import load_config
 
 
+@pytest.mark.slow  # the MJX compile (~55 s cold on 2 cores): the slower tier
 def test_a_second_generation_does_not_recompile_the_rollout(tmp_path, mjx_large_sphere):
     cfg = load_config(overrides={
         "object.shape": "sphere", "object.size": "large", "ga.population_size": 4,

@@ -14,6 +14,8 @@ from mjx_gripper.evaluation import Evaluator
 from mjx_gripper.fitness import CLASS_NAMES, FAIL, HOLD, classify
 from mjx_gripper.reference import reference_worlds
 
+pytestmark = pytest.mark.slow  # the MJX compile (~55 s cold on 2 cores): the slower tier
+
 CFG = Config(object=ObjectConfig(shape="sphere", size="large"))
 NAMES = ["full", "short_fingers", "one_block", "empty"]
 EXPECT = [HOLD, FAIL, FAIL, FAIL]
