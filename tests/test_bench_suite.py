@@ -27,6 +27,7 @@ def _load(path: Path):
     try:
         spec = importlib.util.spec_from_file_location(f"bench_script_{path.stem}", path)
         module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module  # as an import does: a script's dataclasses need it
         spec.loader.exec_module(module)
         return module
     finally:
