@@ -39,7 +39,11 @@ class Worlds(NamedTuple):
 
     def first(self, n: int) -> Worlds:
         """The first n worlds."""
-        return jax.tree.map(lambda x: np.asarray(x)[:n], self)
+        return self.select(slice(0, n))
+
+    def select(self, index) -> Worlds:
+        """The worlds at `index` (a slice or an index array), controller genes included."""
+        return jax.tree.map(lambda x: np.asarray(x)[index], self)
 
 
 def as_worlds(active, length, height, angle, offset, scale, gap, controller=None) -> Worlds:

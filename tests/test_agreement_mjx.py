@@ -16,7 +16,6 @@ import pytest
 from mjx_gripper.config import Config, ObjectConfig, load_config
 from mjx_gripper.evaluation import Evaluator
 from mjx_gripper.fitness import CLASS_NAMES, classify
-from mjx_gripper.worlds import Worlds
 
 
 def _agreement():
@@ -94,7 +93,7 @@ def test_mjx_agrees_with_c_on_grasps_it_used_to_throw():
     persistent cache (too slow to run always; the hinge test above is the always-on check)."""
     agreement = _agreement()
     full = agreement.agreement_worlds(MEDIUM, 64, 0)
-    worlds = Worlds(*(np.asarray(x)[SMALL_WORLDS] for x in full))
+    worlds = full.select(SMALL_WORLDS)
     _, c_out, stable = agreement.c_stability(MEDIUM, worlds)
     assert stable.all()
     x_out = Evaluator(LARGE, backend="mjx").simulate(worlds)
