@@ -307,6 +307,23 @@ class FitnessConfig:
     # (samples.fitness_samples: the noise is drawn once per run)
     replica_angle_noise: float  # a replica's rotation about x is U(0, this)
     replica_offset_noise: float  # its horizontal offset is U(0, this)
+    lifted_bonus: float  # added to a lifted sample's eq. 3 (0 = the thesis's fitness)
+    pull: float  # weight of the pull term in [0, 1] (0 = off)
+    pull_level: float  # the pull term's force, x the object's weight
+
+
+@dataclasses.dataclass(frozen=True)
+@_defaults("grasp_test")
+class GraspTestConfig:
+    """The pull and shake tests after the episode (grasp_tests.py)."""
+
+    pull_levels: tuple[float, ...]  # x the object's weight
+    pull_ramp: float  # s
+    pull_hold: float  # s
+    shake_amplitude: float  # m
+    shake_frequency: float  # Hz
+    shake_duration: float  # s
+    tolerance: float  # m, the object's allowed displacement relative to the palm
 
 
 @dataclasses.dataclass(frozen=True)
@@ -368,6 +385,7 @@ class Config:
     physics: PhysicsConfig = PhysicsConfig()
     controller: ControllerConfig = ControllerConfig()
     fitness: FitnessConfig = FitnessConfig()
+    grasp_test: GraspTestConfig = GraspTestConfig()
     ga: GAConfig = GAConfig()
     refine: RefineConfig = RefineConfig()
     run: RunConfig = RunConfig()
@@ -580,6 +598,18 @@ def validate(cfg: Config) -> None:
     for name in ("lifted_height", "held_height"):
         _non_negative(f"fitness.{name}", getattr(f, name), "m")
     _non_negative("fitness.replica_angle_noise", f.replica_angle_noise, "deg")
+    _non_negative("fitness.lifted_bonus", f.lifted_bonus)
+    _fraction("fitness.pull", f.pull)
+    _positive("fitness.pull_level", f.pull_level)
+    gt = cfg.grasp_test
+    _check(len(gt.pull_levels) >= 1 and all(k > 0 for k in gt.pull_levels)
+           and list(gt.pull_levels) == sorted(set(gt.pull_levels)),
+           f"grasp_test.pull_levels = {list(gt.pull_levels)}: give one or more forces > 0 "
+           "(x the object's weight), increasing")
+    for name in ("pull_ramp", "shake_amplitude", "shake_frequency", "tolerance"):
+        _positive(f"grasp_test.{name}", getattr(gt, name))
+    for name in ("pull_hold", "shake_duration"):
+        _non_negative(f"grasp_test.{name}", getattr(gt, name), "s")
     _non_negative("fitness.replica_offset_noise", f.replica_offset_noise, "m")
     _check(0 < g.elite_fraction <= 1,
            f"ga.elite_fraction = {g.elite_fraction}: must be in (0, 1]")

@@ -19,6 +19,11 @@ A backend's loop over the `n_ctrl = num_steps // control_substeps` control perio
         (where the backend sees them, per step or per period, the engine's reports:)
             ep = engine_flags(xp, ep, overflow, capped)
         (block_touch = which active blocks touch the object now)
+    if the worlds carry a grasp test (grasp_tests.py): ep = begin_test(xp, ep, qpos, idx), then
+    grasp_tests.num_periods more control periods as above, with the pull's force on the object
+    (`grasp_tests.pull_force`) and the shake's offset on the slide target
+    (`grasp_tests.shake_offset`), and after each physics step
+            ep = test_step(xp, ep, qpos, idx)      # instead of score_step: fitness frozen
     return outcome(xp, ep, qpos, qvel, sv.half, cfg, idx)
 
 No Python control flow depends on array values, so the JAX rollout traces it as it stands.
@@ -50,6 +55,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from . import controller as ctl
+from . import grasp_tests as gt
 from . import objects
 from .config import Config
 from .fitness import Outcome, step_fitness
@@ -70,6 +76,8 @@ class Episode(NamedTuple):
     unstable: Any  # bool, the state went non-finite or ran away, or the world overflowed
     overflow: Any  # bool, the engine reported a buffer overflow (module doc, 'Overflow')
     capped: Any  # int32, physics steps whose solver stopped at its iteration cap unconverged
+    place: Any  # [..., 3], m, the object's place in the hand when a grasp test began
+    slip: Any  # m, the object's largest displacement from `place` during the grasp test
 
 
 class StartValues(NamedTuple):
@@ -95,7 +103,8 @@ def start(xp, shape=(), dtype=None) -> Episode:
     dtype = dtype or xp.float32
     zero = xp.zeros(shape, dtype)
     return Episode(ctl.initial_state(xp, shape), zero, zero, zero, zero, zero,
-                   xp.zeros(shape, bool), xp.zeros(shape, bool), xp.zeros(shape, xp.int32))
+                   xp.zeros(shape, bool), xp.zeros(shape, bool), xp.zeros(shape, xp.int32),
+                   xp.zeros(tuple(shape) + (3,), dtype), zero)
 
 
 def start_values(xp, angle, offset, scale, gap, idx) -> StartValues:
@@ -193,6 +202,18 @@ def score_step(xp, ep: Episode, z, distance, on_ground, cfg: Config) -> Episode:
     )
 
 
+def begin_test(xp, ep: Episode, qpos, idx) -> Episode:
+    """A grasp test begins (grasp_tests.py): the object's place in the hand is recorded."""
+    return ep._replace(place=gt.hand_place(xp, qpos, idx).astype(ep.place.dtype))
+
+
+def test_step(xp, ep: Episode, qpos, idx) -> Episode:
+    """One physics step of a grasp test: the object's displacement from its place in the hand
+    (the thesis fitness is not scored during a test)."""
+    moved = xp.linalg.norm(gt.hand_place(xp, qpos, idx) - ep.place, axis=-1)
+    return ep._replace(slip=xp.fmax(ep.slip, moved.astype(ep.slip.dtype)))
+
+
 def engine_flags(xp, ep: Episode, overflow, capped) -> Episode:
     """Records what the physics engine reported for a world's last step(s) (module doc,
     'Overflow'): `overflow` (bool), a contact or constraint buffer overflowed; `capped` (bool or
@@ -218,9 +239,14 @@ def outcome(xp, ep: Episode, qpos, qvel, half, cfg: Config, idx) -> Outcome:
     s = ep.script
     appeared = s.phase == ctl.CLOSE
     f32 = xp.float32
+    max_height = xp.where(appeared, ep.max_h - ep.init_h, 0.0)
+    fitness = ep.fitness
+    if cfg.fitness.lifted_bonus:  # a static choice (0: the thesis's eq. 3, bit for bit)
+        lifted = max_height.astype(f32) >= cfg.fitness.lifted_height
+        fitness = xp.where(lifted, fitness + cfg.fitness.lifted_bonus, fitness)
     return Outcome(
-        fitness=xp.where(unstable, cfg.fitness.unstable_fitness, ep.fitness).astype(f32),
-        max_height=xp.where(appeared, ep.max_h - ep.init_h, 0.0).astype(f32),
+        fitness=xp.where(unstable, cfg.fitness.unstable_fitness, fitness).astype(f32),
+        max_height=max_height.astype(f32),
         final_height=xp.where(appeared, z - ep.init_h, 0.0).astype(f32),
         touched=s.t_touch >= 0,
         touch_time=s.t_touch.astype(f32),
@@ -230,4 +256,5 @@ def outcome(xp, ep: Episode, qpos, qvel, half, cfg: Config, idx) -> Outcome:
         unstable=unstable,
         max_speed=ep.max_speed.astype(f32),
         overflow=overflow,
+        slip=ep.slip.astype(f32),
     )

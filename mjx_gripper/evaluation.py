@@ -6,6 +6,11 @@ Evaluation per hand: the mean fitness over the samples (`hand_fitness`: unstable
 hand with an unstable sample) and the per-sample outcomes. Genomes may carry any leading batch
 shape ([P], [seeds, P]); every hand sees every sample.
 
+The pull term (`fitness.pull` > 0, off by default): every world also runs the pull test at
+`fitness.pull_level` x the object's weight in the six directions of `grasp_tests.DIRECTIONS`
+(a second call of 6 x the worlds, `pull_worlds`), and a sample's fitness is scaled by the share
+it survived (`pull_term`); its other outcome fields stay the thesis episode's.
+
 `pad_to`: backends that compile one program per world count (`Backend.compiles_per_size`) get
 fewer worlds padded up to this many (copies of the last, whose results are dropped), so that
 calls of varying size share a compiled rollout; the others run exactly the worlds given.
@@ -20,6 +25,7 @@ import numpy as np
 from .backends.registry import make_backend
 from .config import Config
 from .fitness import Outcome
+from .grasp_tests import DIRECTIONS, direction_vectors, survived
 from .samples import Samples, fitness_samples
 from .worlds import Worlds, concat, layout, pad, per_hand, take
 
@@ -47,6 +53,31 @@ def evaluation_of(outcome: Outcome) -> Evaluation:
     return Evaluation(hand_fitness(outcome), outcome)
 
 
+def pull_worlds(worlds: Worlds, cfg: Config) -> Worlds:
+    """The pull term's worlds: each world six times (world-major), pulled at
+    `fitness.pull_level` x the object's weight in each of `grasp_tests.DIRECTIONS`."""
+    d = len(DIRECTIONS)
+    rep = worlds.select(np.repeat(np.arange(worlds.num_worlds), d))
+    pull = np.tile(direction_vectors() * cfg.fitness.pull_level, (worlds.num_worlds, 1))
+    return rep._replace(pull=pull.astype(np.float32))
+
+
+def pull_term(outcome: Outcome, tested: Outcome, cfg: Config) -> Outcome:
+    """`outcome` [W] (the thesis's episode) with the pull term in its fitness: a sample's eq. 3
+    value f > 0 (and stable) becomes f x (1 - w + w x h), w = fitness.pull, h = the share of
+    its six pulls (`tested` [W x 6], `pull_worlds`) survived (`grasp_tests.survived`); its
+    `slip` is the largest of the six. Other fields are the episode's own."""
+    d = len(DIRECTIONS)
+    n = np.shape(outcome.fitness)[0]
+    held = survived(tested, cfg).reshape(n, d).mean(-1)
+    w = cfg.fitness.pull
+    f = np.asarray(outcome.fitness, np.float32)
+    good = (f > 0) & ~np.asarray(outcome.unstable, bool)
+    fitness = np.where(good, f * np.float32(1 - w + w * held), f).astype(np.float32)
+    slip = np.asarray(tested.slip, np.float32).reshape(n, d).max(-1)
+    return outcome._replace(fitness=fitness, slip=slip)
+
+
 class Evaluator:
     """Evaluates populations for one config (object shape, size, physics) on one backend
     (`backend`: a name of backends.CHOICES; None: the config's run.backend)."""
@@ -62,10 +93,20 @@ class Evaluator:
             worlds = pad(worlds, pad_to)
         return take(self.backend.simulate(worlds), n)
 
+    def simulate_fitness(self, worlds: Worlds, pad_to: int | None = None) -> Outcome:
+        """`simulate`, with the pull term (`fitness.pull` > 0, worlds without a grasp test of
+        their own) folded into each world's fitness (`pull_term`)."""
+        out = self.simulate(worlds, pad_to)
+        if not self.cfg.fitness.pull or worlds.has_test:
+            return out
+        pulls = pull_worlds(worlds, self.cfg)
+        tested = self.simulate(pulls, None if pad_to is None else pad_to * len(DIRECTIONS))
+        return pull_term(out, tested, self.cfg)
+
     def evaluate(self, genomes, samples: Samples, pad_to: int | None = None) -> Evaluation:
         """Fitness (mean over samples) and per-sample outcomes of every hand in every sample."""
         batch = np.shape(genomes.active)[:-2]
-        out = self.simulate(layout(genomes, samples, self.cfg), pad_to)
+        out = self.simulate_fitness(layout(genomes, samples, self.cfg), pad_to)
         return evaluation_of(per_hand(out, batch, samples.num_samples))
 
     def evaluate_many(self, populations, cfgs: list[Config],
@@ -80,7 +121,7 @@ class Evaluator:
             samples = fitness_samples(cfg)
             parts.append(layout(pop, samples, cfg))  # sizes share the compiled object
             shapes.append((pop.active.shape[0], samples.num_samples))
-        out = self.simulate(concat(parts), pad_to)
+        out = self.simulate_fitness(concat(parts), pad_to)
         results, at = [], 0
         for p, s in shapes:
             o = Outcome(*(np.asarray(x)[at:at + p * s].reshape(p, s) for x in out))

@@ -31,7 +31,8 @@ class Outcome(NamedTuple):
     every hand whose samples all ran clean (no elite while its generation has num_elites clean
     hands, nor the best once a clean hand was seen)."""
 
-    fitness: Any  # thesis eq. 3 summed over the steps of Close and Lift
+    fitness: Any  # thesis eq. 3 summed over the steps of Close and Lift (+ fitness.lifted_bonus
+    # if the object was lifted)
     max_height: Any  # m, highest object centre height gain over its start
     final_height: Any  # m, object centre height gain at the end
     touched: Any  # bool, a block touched the object at some control step
@@ -42,6 +43,8 @@ class Outcome(NamedTuple):
     unstable: Any  # bool, the simulation blew up (NaN or runaway state) or is invalid (overflow)
     max_speed: Any  # m/s, the object's highest speed at a control step (a throw shows here)
     overflow: Any  # bool, a buffer overflowed or the solver capped (episode.py); implies unstable
+    slip: Any  # m, the object's largest displacement in the hand during a grasp test
+    # (grasp_tests.py); 0 without one
 
 
 HOLD, DROP, FAIL = 2, 1, 0  # outcome classes (thesis ch. 4): grab and hold / grab then drop / fail

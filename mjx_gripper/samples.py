@@ -32,6 +32,10 @@ class Samples(NamedTuple):
     angle: np.ndarray  # float32[S], rad, rotation about world x
     offset: np.ndarray  # float32[S, 2], m, horizontal (x, y) offset of the object's centre
     scale: np.ndarray  # float32[S], size relative to cfg.object.size (1 = as configured)
+    pull: np.ndarray | None = None  # float32[S, 3], the grasp test's pull (grasp_tests.py):
+    # its peak force in object weights, world frame; None: no pull
+    shake: np.ndarray | None = None  # float32[S], m, the grasp test's shake amplitude; None:
+    # no shake
 
     @property
     def num_samples(self) -> int:
@@ -83,13 +87,18 @@ def without_replicas(cfg: Config) -> Config:
     return cfg.replace(fitness=fitness)
 
 
-def make_samples(angle, offset=None, scale=None) -> Samples:
-    """Builds Samples from angles (rad) with zero offset and unit scale by default."""
+def make_samples(angle, offset=None, scale=None, pull=None, shake=None) -> Samples:
+    """Builds Samples from angles (rad) with zero offset and unit scale by default, and no
+    grasp test unless `pull` ([S, 3], object weights) or `shake` ([S], m) is given."""
     angle = np.asarray(angle, np.float32).reshape(-1)
     n = angle.shape[0]
     offset = np.zeros((n, 2), np.float32) if offset is None else np.asarray(offset, np.float32)
     scale = np.ones((n,), np.float32) if scale is None else np.asarray(scale, np.float32)
-    return Samples(angle, offset.reshape(n, 2), scale.reshape(n))
+    if pull is not None:
+        pull = np.asarray(pull, np.float32).reshape(n, 3)
+    if shake is not None:
+        shake = np.asarray(shake, np.float32).reshape(n)
+    return Samples(angle, offset.reshape(n, 2), scale.reshape(n), pull, shake)
 
 
 def with_noise(samples: Samples, rng: np.random.Generator, max_angle_deg: float = 1.0,
@@ -104,8 +113,5 @@ def with_noise(samples: Samples, rng: np.random.Generator, max_angle_deg: float 
     r = rng.uniform(0.0, max_offset, n)
     phi = rng.uniform(0.0, 2 * np.pi, n)
     offset = np.stack([r * np.cos(phi), r * np.sin(phi)], -1)
-    return Samples(
-        (samples.angle + d_angle).astype(np.float32),
-        (samples.offset + offset).astype(np.float32),
-        samples.scale,
-    )
+    return samples._replace(angle=(samples.angle + d_angle).astype(np.float32),
+                            offset=(samples.offset + offset).astype(np.float32))

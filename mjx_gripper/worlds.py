@@ -5,7 +5,8 @@ returns one `Outcome` per world; `layout` is the one place where hands and sampl
 (world = hand x S + sample) and `pad` the one padding rule (copies of the last world, whose
 results the caller drops). With an evolved controller each world also carries its hand's
 controller genes (`controller`, a `controller_genes.ControllerGenes` with leading [W]); under
-the script it is None.
+the script it is None. A world may carry a grasp test after its episode (`pull`, `shake`, from
+the samples: grasp_tests.py); without one they are None.
 """
 
 from __future__ import annotations
@@ -32,6 +33,13 @@ class Worlds(NamedTuple):
     scale: Any  # float32[W], the object's size relative to the compiled one (idx.half_sizes)
     gap: Any  # float32[W], m, palm underside above the object's top at the start
     controller: Any = None  # ControllerGenes [W] of the evolved controller; None: the script
+    pull: Any = None  # float32[W, 3], the grasp test's pull peak in object weights; None: none
+    shake: Any = None  # float32[W], m, the grasp test's shake amplitude; None: none
+
+    @property
+    def has_test(self) -> bool:
+        """Whether the worlds run a grasp test after the episode (grasp_tests.py)."""
+        return self.pull is not None or self.shake is not None
 
     @property
     def num_worlds(self) -> int:
@@ -46,14 +54,16 @@ class Worlds(NamedTuple):
         return jax.tree.map(lambda x: np.asarray(x)[index], self)
 
 
-def as_worlds(active, length, height, angle, offset, scale, gap, controller=None) -> Worlds:
-    """Worlds with the layout's dtypes (bool masks, float32 sizes and poses; the controller
-    genes as numpy arrays)."""
+def as_worlds(active, length, height, angle, offset, scale, gap, controller=None, pull=None,
+              shake=None) -> Worlds:
+    """Worlds with the layout's dtypes (bool masks, float32 sizes, poses and grasp tests; the
+    controller genes as numpy arrays)."""
     if controller is not None:
         controller = jax.tree.map(np.asarray, controller)
+    f32 = lambda x: None if x is None else np.asarray(x, np.float32)  # noqa: E731
     return Worlds(np.asarray(active, bool),
                   *(np.asarray(x, np.float32) for x in (length, height, angle, offset, scale,
-                                                         gap)), controller)
+                                                         gap)), controller, f32(pull), f32(shake))
 
 
 def layout(genomes, samples: Samples, cfg: Config) -> Worlds:
@@ -77,9 +87,11 @@ def layout(genomes, samples: Samples, cfg: Config) -> Worlds:
         controller = jax.tree.map(
             lambda x: np.repeat(np.asarray(x).reshape((p,) + np.shape(x)[len(active.shape) - 2:]),
                                 s, axis=0), genomes.controller)
+    opt = lambda x: None if x is None else tile(x)  # noqa: E731
     return as_worlds(rep(active), rep(genomes.length), rep(genomes.height), tile(samples.angle),
                      tile(samples.offset), tile(samples.scale) * objects.size_scale(cfg),
-                     np.full(p * s, objects.palm_gap(cfg), np.float32), controller)
+                     np.full(p * s, objects.palm_gap(cfg), np.float32), controller,
+                     opt(samples.pull), opt(samples.shake))
 
 
 def concat(parts: list[Worlds]) -> Worlds:

@@ -49,9 +49,16 @@ SETTINGS = settings(max_examples=15, deadline=None)
 keys = st.integers(0, 2**32 - 1).map(jax.random.key)
 
 
+# The Outcome fields the digests were recorded over (8c9950e); fields added since (the grasp
+# test's slip) are checked to be at their no-test value where the digests are compared.
+GOLDEN_FIELDS = ("fitness", "max_height", "final_height", "touched", "touch_time", "lift_time",
+                 "ground_contact_end", "final_distance", "unstable", "max_speed", "overflow")
+
+
 def digest(outcome: Outcome) -> str:
+    assert not np.any(np.asarray(outcome.slip)), "no grasp test ran: slip must be 0"
     h = hashlib.sha256()
-    for name in Outcome._fields:
+    for name in GOLDEN_FIELDS:
         h.update(np.ascontiguousarray(np.asarray(getattr(outcome, name))).tobytes())
     return h.hexdigest()
 

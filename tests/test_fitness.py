@@ -80,7 +80,7 @@ def test_lowest_point_of_each_shape():
 def outcome(**kw):
     base = dict(fitness=0.0, max_height=0.0, final_height=0.0, touched=False, touch_time=-1.0,
                 lift_time=-1.0, ground_contact_end=True, final_distance=0.0, unstable=False,
-                max_speed=0.0, overflow=False)
+                max_speed=0.0, overflow=False, slip=0.0)
     base.update(kw)
     return Outcome(**{k: np.asarray([v]) for k, v in base.items()})
 

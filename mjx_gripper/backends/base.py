@@ -61,6 +61,9 @@ class Backend(abc.ABC):
             raise ValueError(f"the {self.cfg.object.shape} is a mesh whose size is fixed when "
                              "the model is compiled: evaluate its other sizes with a backend "
                              "built for that size (object.size), or on the mujoco backend")
+        if worlds.pull is not None and worlds.shake is not None:
+            raise ValueError("a batch runs one grasp test, a pull or a shake (grasp_tests.py): "
+                             "give worlds with one of pull and shake, the other None")
         return self._simulate(worlds)
 
     @abc.abstractmethod

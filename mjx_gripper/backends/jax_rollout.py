@@ -18,6 +18,11 @@ An evolved controller (`controller.kind = "evolved"`) comes with each world's ge
 (`Worlds.controller`) and sets, each control period, every hinge servo's velocity target and its
 force range (`Action.force_cap`) in that world's model; under the script the compiled ranges stay.
 
+Worlds with a grasp test (`Worlds.pull`, `Worlds.shake`; grasp_tests.py) run a second scan of
+`grasp_tests.num_periods` control periods after the episode: the pull's force is written into
+the object's `xfrc_applied` before every physics step, the shake's offset onto the slide target
+every period, and the object's slip in the hand is measured instead of the fitness.
+
 Block-object touch comes from the JAX backend's contact array, or from per-block contact sensors
 under Warp (`scene.add_touch_sensors`, as MuJoCo C).
 """
@@ -34,6 +39,7 @@ from mujoco import mjx
 
 from .. import controller_genes as cg
 from .. import episode
+from .. import grasp_tests as gt
 from ..config import Config
 from ..fitness import Outcome
 from ..model import apply_genome, batch_in_axes
@@ -121,37 +127,60 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
         d0 = mjx.forward(model, d0)
         flat_active = world.active.reshape(-1)
         genes = None if world.controller is None else cg.flat_blocks(world.controller)
+        # the grasp test after the episode (grasp_tests.py): static choices of the batch
+        has_pull, has_shake = world.pull is not None, world.shake is not None
+        n_test = gt.num_periods(cfg, has_pull, has_shake)
+        t_test = n_ctrl * dt_ctrl
 
-        def substep(model, carry):
+        def substep(model, testing, slip0, carry, j):
             d, ep = carry
+            if testing and has_pull:  # the pull's force at the start of this step
+                tau = (j - n_ctrl * n_sub) * w.timestep
+                f = gt.pull_force(jnp, tau, world.pull, slip0, cfg).astype(
+                    d.xfrc_applied.dtype)
+                d = d.replace(xfrc_applied=d.xfrc_applied.at[idx.object_body, :3].set(f))
             d = mjx.step(model, d)
-            ep = episode.score_step(jnp, ep, *episode.measure(jnp, d.qpos, sv.half, cfg, idx),
-                                    cfg)
+            if testing:
+                ep = episode.test_step(jnp, ep, d.qpos, idx)
+            else:
+                ep = episode.score_step(jnp, ep, *episode.measure(jnp, d.qpos, sv.half, cfg,
+                                                                  idx), cfg)
             if engine_flags is not None:  # a static choice of the backend, not a traced value
                 d, overflow, capped = engine_flags(d)
                 ep = episode.engine_flags(jnp, ep, overflow, capped)
             return (d, ep), None
 
-        def period(carry, k):
+        def period(testing, carry, k):
             d, ep = carry
             ep = episode.check(jnp, ep, d.qpos, d.qvel)
             d = reset_where(ep.unstable, d0, d)
             ep, act = episode.control(jnp, ep, k * dt_ctrl, d.qpos, d.qvel, flat_active,
                                       touching(d, flat_active), sv, cfg, idx, genes)
             qpos, qvel = episode.place_object(jnp, d.qpos, d.qvel, act.appear, sv.pose, idx)
+            slide_target = act.slide_target
+            if testing and has_shake:
+                slide_target = slide_target + gt.shake_offset(jnp, k * dt_ctrl - t_test,
+                                                              world.shake, cfg)
             ctrl = d.ctrl.at[block_act].set(act.joint_target).at[idx.slide_actuator].set(
-                act.slide_target)
+                slide_target)
             d = d.replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
             m_k = model
             if act.force_cap is not None:  # the evolved controller: this period's caps
                 cap = act.force_cap.astype(model.actuator_forcerange.dtype)
                 m_k = model.replace(actuator_forcerange=model.actuator_forcerange.at[
                     block_act].set(jnp.stack([-cap, cap], -1)))
-            step = functools.partial(substep, m_k)
-            return jax.lax.scan(lambda c, _: step(c), (d, ep), None, length=n_sub,
+            step = functools.partial(substep, m_k, testing, ep.slip)
+            return jax.lax.scan(step, (d, ep), k * n_sub + jnp.arange(n_sub),
                                 unroll=unroll)[0], None
 
-        (d, ep), _ = jax.lax.scan(period, (d0, episode.start(jnp)), jnp.arange(n_ctrl))
+        carry = (d0, episode.start(jnp))
+        carry, _ = jax.lax.scan(functools.partial(period, False), carry, jnp.arange(n_ctrl))
+        if n_test:
+            d, ep = carry
+            carry = (d, episode.begin_test(jnp, ep, d.qpos, idx))
+            carry, _ = jax.lax.scan(functools.partial(period, True), carry,
+                                    n_ctrl + jnp.arange(n_test))
+        d, ep = carry
         return episode.outcome(jnp, ep, d.qpos, d.qvel, sv.half, cfg, idx)
 
     def rollout(worlds: Worlds, d_init=None) -> Outcome:

@@ -11,6 +11,11 @@ An evolved controller (`controller.kind = "evolved"`) sets its torque caps as ea
 servo force ranges: every world then runs on its own copy of its hand's MjModel, whose
 `actuator_forcerange` is rewritten between control periods where the caps changed.
 
+A grasp test (`Worlds.pull`, `Worlds.shake`; grasp_tests.py) runs `grasp_tests.num_periods`
+more control periods after the episode: the pull's force is the object's `xfrc_applied`, given
+per step among the rollout's controls (`control_spec` ctrl + xfrc_applied), the shake's offset
+is added to the slide target.
+
 Mesh objects (the cylinder, `objects.MESH_SHAPES`) may come at any size in one batch: each
 distinct size gets its own compiled superset with the mesh's vertices scaled (milliseconds
 here), so the robustness scenarios' size increments run on this backend.
@@ -48,6 +53,7 @@ from mujoco import rollout as mj_rollout
 
 from .. import controller_genes as cg
 from .. import episode, objects
+from .. import grasp_tests as gt
 from ..config import Config
 from ..fitness import Outcome
 from ..model import apply_genome_c
@@ -58,6 +64,8 @@ from .base import Backend
 
 MAX_HAND_MODELS = 4096  # hand models kept (a run's repeated hands reuse theirs)
 STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS  # layout: time, qpos, qvel, act, ...
+CTRL = int(mujoco.mjtState.mjSTATE_CTRL)  # the rollout's controls: ctrl
+XFRC = int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)  # and, after it, every body's applied wrench
 
 
 def warned_worlds(start_time, end_time, n_sub: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -193,41 +201,76 @@ class MujocoC(Backend):
         out_state = np.empty((n_world, n_sub, nstate))
         out_sensor = np.empty((n_world, n_sub, m.nsensordata))
 
-        for k in range(n_ctrl):
-            ep = episode.check(np, ep, state[:, qs], state[:, vs])
-            state[ep.unstable] = init_state[ep.unstable]
-            ep, act = episode.control(np, ep, np.full(n_world, k * dt_ctrl), state[:, qs],
-                                      state[:, vs], flat_active, block_touch, sv, cfg, idx,
-                                      genes)
-            state[:, qs], state[:, vs] = episode.place_object(
-                np, state[:, qs], state[:, vs], act.appear, sv.pose, idx)
-            control[:, :, block_act] = act.joint_target[:, None, present]
-            if act.force_cap is not None:
-                cap = act.force_cap[:, present]
-                for i in np.flatnonzero(np.any(cap != caps, axis=1)):
-                    models[i].actuator_forcerange[block_act] = np.stack([-cap[i], cap[i]], -1)
-                caps = cap
-            control[:, :, idx.slide_actuator] = act.slide_target[:, None]
-            if record is not None:
-                record.append((state.copy(), control[:, 0].copy()))
-            # An explicit (cold) warm start per world: otherwise each world would start its
-            # solver from whatever world its thread ran last, and results would depend on the
-            # batch's make-up and the thread schedule.
-            self._pool.rollout(models, datas, state, control, nstep=n_sub,
-                               initial_warmstart=warm, state=out_state, sensordata=out_sensor,
-                               skip_checks=True)
-            z, dist, on_ground = episode.measure(np, out_state[:, :, qs], sv.half[:, None, :],
-                                                 cfg, idx)
-            for j in range(n_sub):
-                ep = episode.score_step(np, ep, z[:, j], dist[:, j], on_ground[:, j], cfg)
-            overflow, reset = warned_worlds(state[:, 0], out_state[:, -1, 0], n_sub,
-                                            m.opt.timestep)
-            fresh = ~ep.unstable  # an unstable world restarts from its start, time 0
-            ep = episode.engine_flags(np, ep._replace(unstable=ep.unstable | (fresh & reset)),
-                                      fresh & overflow, 0)
-            if m.nsensor:  # a hand-only model of an empty hand has no touch sensors
-                block_touch[:, sensor_block] = ((out_sensor[:, -1, sensor_adr] > 0)
-                                                & flat_active[:, sensor_block])
-            state = out_state[:, -1].copy()
+        # the grasp test after the episode (grasp_tests.py): the pull's force per step is part
+        # of the rollout's controls (the object's xfrc_applied), the shake's offset is added to
+        # the slide target
+        has_pull, has_shake = worlds.pull is not None, worlds.shake is not None
+        n_test = gt.num_periods(cfg, has_pull, has_shake)
+        spec = CTRL
+        if has_pull:
+            spec = CTRL | XFRC
+            force_at = m.nu + 6 * idx.object_body
+            control = np.zeros((n_world, n_sub, m.nu + 6 * m.nbody))
+            pull = np.asarray(worlds.pull, np.float64)
+        t_test = n_ctrl * dt_ctrl
+        try:
+            for k in range(n_ctrl + n_test):
+                testing = k >= n_ctrl
+                if k == n_ctrl:
+                    ep = episode.begin_test(np, ep, state[:, qs], idx)
+                ep = episode.check(np, ep, state[:, qs], state[:, vs])
+                state[ep.unstable] = init_state[ep.unstable]
+                ep, act = episode.control(np, ep, np.full(n_world, k * dt_ctrl), state[:, qs],
+                                          state[:, vs], flat_active, block_touch, sv, cfg, idx,
+                                          genes)
+                state[:, qs], state[:, vs] = episode.place_object(
+                    np, state[:, qs], state[:, vs], act.appear, sv.pose, idx)
+                control[:, :, block_act] = act.joint_target[:, None, present]
+                if act.force_cap is not None:
+                    cap = act.force_cap[:, present]
+                    for i in np.flatnonzero(np.any(cap != caps, axis=1)):
+                        models[i].actuator_forcerange[block_act] = np.stack([-cap[i], cap[i]],
+                                                                            -1)
+                    caps = cap
+                slide_target = act.slide_target
+                if testing and has_shake:
+                    slide_target = slide_target + gt.shake_offset(
+                        np, k * dt_ctrl - t_test, np.asarray(worlds.shake, np.float64), cfg)
+                control[:, :, idx.slide_actuator] = slide_target[:, None]
+                if testing and has_pull:
+                    tau = (k * n_sub + np.arange(n_sub) - n_ctrl * n_sub) * cfg.world.timestep
+                    control[:, :, force_at:force_at + 3] = gt.pull_force(
+                        np, tau[None, :], pull[:, None, :], ep.slip[:, None], cfg)
+                if record is not None:
+                    record.append((state.copy(), control[:, 0, :m.nu].copy()))
+                # An explicit (cold) warm start per world: otherwise each world would start its
+                # solver from whatever world its thread ran last, and results would depend on
+                # the batch's make-up and the thread schedule.
+                self._pool.rollout(models, datas, state, control, control_spec=spec,
+                                   nstep=n_sub, initial_warmstart=warm, state=out_state,
+                                   sensordata=out_sensor, skip_checks=True)
+                if testing:
+                    for j in range(n_sub):
+                        ep = episode.test_step(np, ep, out_state[:, j, qs], idx)
+                else:
+                    z, dist, on_ground = episode.measure(np, out_state[:, :, qs],
+                                                         sv.half[:, None, :], cfg, idx)
+                    for j in range(n_sub):
+                        ep = episode.score_step(np, ep, z[:, j], dist[:, j], on_ground[:, j],
+                                                cfg)
+                overflow, reset = warned_worlds(state[:, 0], out_state[:, -1, 0], n_sub,
+                                                m.opt.timestep)
+                fresh = ~ep.unstable  # an unstable world restarts from its start, time 0
+                ep = episode.engine_flags(np, ep._replace(unstable=ep.unstable
+                                                          | (fresh & reset)),
+                                          fresh & overflow, 0)
+                if m.nsensor:  # a hand-only model of an empty hand has no touch sensors
+                    block_touch[:, sensor_block] = ((out_sensor[:, -1, sensor_adr] > 0)
+                                                    & flat_active[:, sensor_block])
+                state = out_state[:, -1].copy()
+        finally:
+            if has_pull:  # the threads' MjData keep the last force: later calls start clean
+                for data in datas:
+                    data.xfrc_applied[:] = 0.0
 
         return episode.outcome(np, ep, state[:, qs], state[:, vs], sv.half, cfg, idx)

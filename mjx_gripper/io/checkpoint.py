@@ -34,7 +34,8 @@ from mjx_gripper.io.run_dir import RunDirError, error_text
 STATE_FILE = "state.npz"
 INFO_FILE = "state.json"
 FORMAT_VERSION = 1
-ADDED_OUTCOME_FLAGS = ("overflow",)  # Outcome flags newer than format 1's first checkpoints
+# Outcome fields newer than format 1's first checkpoints, and what an older one reads them as
+ADDED_OUTCOME_FIELDS = {"overflow": False, "slip": np.float32(0.0)}
 # What reading a damaged npz or sidecar raises (zip, npy header, missing array, JSON, I/O).
 _DAMAGE = (OSError, ValueError, KeyError, EOFError, TypeError, zipfile.BadZipFile)
 
@@ -83,11 +84,13 @@ def _check_zip(path: Path) -> None:
 
 
 def _outcome_field(arrays: Any, name: str) -> np.ndarray:
-    """One Outcome field of the npz; a flag added to Outcome since the checkpoint was written
-    (ADDED_OUTCOME_FLAGS) reads as False everywhere."""
+    """One Outcome field of the npz; a field added to Outcome since the checkpoint was written
+    (ADDED_OUTCOME_FIELDS: a flag reads as False everywhere, the grasp test's slip as 0: no
+    evolution runs a test but fitness.pull's, whose runs are newer)."""
     key = f"outcome_{name}"
-    if key not in arrays.files and name in ADDED_OUTCOME_FLAGS:
-        return np.zeros(np.shape(arrays["outcome_unstable"]), bool)
+    if key not in arrays.files and name in ADDED_OUTCOME_FIELDS:
+        fill = ADDED_OUTCOME_FIELDS[name]
+        return np.full(np.shape(arrays["outcome_unstable"]), fill, np.asarray(fill).dtype)
     return np.array(arrays[key])
 
 
