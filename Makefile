@@ -67,14 +67,20 @@ test-all: $(VENV)/.installed
 .PHONY: evolve test test-all
 
 # ---- judging evolved hands (robustness, sweeps, report, picture; README.md)
-#   make robustness                              the five robustness scenarios on the best hand
+#   make robustness                              the five robustness scenarios and the grasp
+#                                                tests (pull, shake) on the best hand
 #                                                of RUN (default: make evolve's run directory)
 #   make robustness RUN=runs/box-large/seed-3 TRIALS=20
 #   make sweep                                   small grid: medium sphere + capsule x 2 seeds
 #   make sweep SWEEP_OBJECTS="capsule cylinder box sphere" SWEEP_SIZES="small medium large" \
 #        SEEDS=10 SWEEP_ARGS=--thesis                        the thesis's 120 hands, on a GPU
 #   make report SWEEP=runs/sweep                 judge a sweep's hands: figures + report.md
-#   make render RUN=runs/sphere-medium/seed-0    RUN/plots/hand.png (+ hand_filmstrip.png)
+#   make render RUN=runs/sphere-medium/seed-0    RUN/plots/hand.png (+ hand_filmstrip.png) and
+#                                                hand.mp4, the grasp from lift-off through a
+#                                                pull test (5 x the weight, down; a GIF where
+#                                                no ffmpeg; on a CPU about 30 s more)
+#   make render ARGS="--pull=+x --pull-level 10"  another pull; ARGS="--max-frames 4" a
+#                                                short video; ARGS=--no-video pictures only
 RUN ?= runs/$(OBJECT)-$(SIZE)/seed-$(SEED)
 TRIALS ?= 100
 SWEEP_OBJECTS ?= sphere capsule

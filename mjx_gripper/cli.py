@@ -331,7 +331,7 @@ def _run_dir_problem(run_dir: Path) -> str | None:
 
 def add_robustness_arguments(p: argparse.ArgumentParser) -> None:
     from mjx_gripper.io.run_dir import RunDir
-    from mjx_gripper.trials import DEFAULT_TRIALS, SCENARIOS
+    from mjx_gripper.trials import DEFAULT_GRASP_TRIALS, DEFAULT_TRIALS, SCENARIOS
 
     checked_values(p)
     rd = RunDir("DIR")
@@ -340,6 +340,11 @@ def add_robustness_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--trials", type=int_in(1, INT32_MAX), default=DEFAULT_TRIALS, metavar="N",
                    help=f"trials per angle, random angles, and sizes (default {DEFAULT_TRIALS}, "
                         "the thesis's)")
+    grasp = ", ".join(f"{k} {v}" for k, v in DEFAULT_GRASP_TRIALS.items())
+    p.add_argument("--grasp-trials", type=int_in(1, INT32_MAX), metavar="N",
+                   help="trials per angle of the grasp tests pull and shake (default: "
+                        f"{grasp}, at most --trials: a pull trial is 6 directions x the "
+                        "grasp_test.pull_levels ladder, 48 worlds by default)")
     p.add_argument("--backend", choices=BACKEND_CHOICES, help="simulator (default: the run's)")
     p.add_argument("--seed", type=int_in(0, SEED_MAX), default=0, metavar="K",
                    help="noise seed (default 0)")
@@ -350,7 +355,8 @@ def add_robustness_arguments(p: argparse.ArgumentParser) -> None:
 
 
 @command("robustness", "test a run's best hand in the thesis's five robustness scenarios "
-         "(writes RUN/robustness/)", add_robustness_arguments)
+         "and the pull and shake grasp tests (writes RUN/robustness/)",
+         add_robustness_arguments)
 def robustness_command(args: argparse.Namespace) -> int:
     """`mjx-gripper robustness --run DIR`: scenarios.run_robustness."""
     from mjx_gripper.io.run_dir import RunDir
@@ -377,7 +383,8 @@ def robustness_command(args: argparse.Namespace) -> int:
 
         from mjx_gripper.scenarios import run_robustness
     run_robustness(run_dir, trials=args.trials, backend=args.backend, seed=args.seed,
-                   scenarios=args.scenarios, overrides=overrides, progress=say)
+                   scenarios=args.scenarios, overrides=overrides, progress=say,
+                   grasp_trials=args.grasp_trials)
     say(f"wrote {RunDir(run_dir).robustness_dir}")
     return 0
 
@@ -472,6 +479,9 @@ def add_report_arguments(p: argparse.ArgumentParser) -> None:
                    help="sweep directory (holding <shape>-<size>/seed-<k>/ run directories)")
     p.add_argument("--backend", choices=BACKEND_CHOICES,
                    help="simulator for judging the hands (default: each run's)")
+    p.add_argument("--no-pull", dest="pull", action="store_false",
+                   help="skip the pull test of the hands held in all samples (6 directions x "
+                        "the grasp_test.pull_levels ladder per hand and sample)")
 
 
 @command("report", "judge a sweep's best hands and write its figures and report.md",
@@ -489,7 +499,7 @@ def report_command(args: argparse.Namespace) -> int:
 
         from mjx_gripper.report import write_report
     try:
-        path = write_report(args.sweep, backend=args.backend, progress=say)
+        path = write_report(args.sweep, backend=args.backend, progress=say, pull=args.pull)
     except FileNotFoundError as e:
         return fail(prog, str(e))
     say(f"wrote {path}")
@@ -596,7 +606,9 @@ def reproduce_command(args: argparse.Namespace) -> int:
 
 
 def add_render_arguments(p: argparse.ArgumentParser) -> None:
+    from mjx_gripper.grasp_tests import DIRECTION_NAMES
     from mjx_gripper.io.run_dir import RunDir
+    from mjx_gripper.render import DEFAULT_PULL, DEFAULT_PULL_LEVEL, NO_PULL, VIDEO_FPS
 
     checked_values(p)
     p.add_argument("--run", required=True, metavar="DIR", help="run directory")
@@ -606,22 +618,47 @@ def add_render_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--angle", type=finite_float, metavar="DEG",
                    help="object angle about x (default: training sample 0)")
     p.add_argument("--no-filmstrip", action="store_true", help="only the mid-grasp picture")
+    p.add_argument("--no-picture", action="store_true", help="no picture: only the video")
+    p.add_argument("--no-video", action="store_true", help="no video: only the picture(s)")
+    p.add_argument("--video-out", metavar="MP4", type=path_arg,
+                   help=f"video to write (default {RunDir('DIR').hand_video_path}, a GIF beside "
+                        "it where imageio-ffmpeg finds no ffmpeg; a .gif name writes a GIF)")
+    p.add_argument("--pull", choices=(*DIRECTION_NAMES, NO_PULL), default=DEFAULT_PULL,
+                   help=f"the pull test filmed after the episode (default {DEFAULT_PULL}; a "
+                        f"sideways one as --pull=-x; {NO_PULL}: the episode only)")
+    p.add_argument("--pull-level", type=finite_float, default=DEFAULT_PULL_LEVEL, metavar="K",
+                   help=f"the pull's peak force, x the object's weight (default "
+                        f"{DEFAULT_PULL_LEVEL:g})")
+    p.add_argument("--fps", type=finite_float, default=VIDEO_FPS, metavar="F",
+                   help=f"video frames per second of simulated time (default {VIDEO_FPS:g}: "
+                        "real time)")
+    p.add_argument("--max-frames", type=int_in(1, INT32_MAX), metavar="N",
+                   help="at most N video frames, spread from lift-off to the end (then it "
+                        "plays faster than real time)")
 
 
-@command("render", "draw a run's best hand mid-grasp (PNG, offscreen OpenGL)",
-         add_render_arguments)
+@command("render", "draw a run's best hand mid-grasp (PNG) and film its grasp through a pull "
+         "test (MP4; offscreen OpenGL)", add_render_arguments)
 def render_command(args: argparse.Namespace) -> int:
     """`mjx-gripper render --run DIR`: render.render_run."""
     prog = "mjx-gripper render"
+    if args.no_picture and args.no_video:
+        return fail(prog, "--no-picture with --no-video leaves nothing to render")
     run_dir = Path(args.run)
     problem = _run_dir_problem(run_dir)
     if problem:
         return fail(prog, problem)
-    from mjx_gripper.render import render_run
+    from mjx_gripper.render import VideoOptions, render_run
 
     try:
+        video = None if args.no_video else VideoOptions(args.video_out, args.pull,
+                                                        args.pull_level, args.fps,
+                                                        args.max_frames)
+    except ValueError as e:
+        return fail(prog, str(e))
+    try:
         written = render_run(run_dir, args.out, filmstrip=not args.no_filmstrip,
-                             angle_deg=args.angle)
+                             angle_deg=args.angle, picture=not args.no_picture, video=video)
     except RuntimeError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 1

@@ -10,6 +10,20 @@ the physics state every control period) and drawn with MuJoCo's offscreen render
 - its filmstrip beside it (`filmstrip_path`: `<name>_filmstrip.png`): four panels: the object
   appears under the open hand, first contact (or the lift's start if no block touches it),
   mid-lift, the end.
+- the video (`render_run(..., video=VideoOptions())`, by default `RunDir.hand_video_path`,
+  plots/hand.mp4): the grasp from lift-off (the lift's start, `Outcome.lift_time`; the object's
+  appearance where the hand never lifts) through a pull test after the episode
+  (grasp_tests.py; by default DEFAULT_PULL_LEVEL = 5 x the object's weight, straight down),
+  one frame per 1/30 s of simulated time played at 30 fps (real time; `fps`), or at most
+  `max_frames` frames spread evenly over the same span (then faster than real time). Under
+  each frame a caption: the hand (`genome.describe`), the object, the sample's angle, the
+  episode's outcome class (hold / drop / fail, simulated without the pull) and whether the
+  pull was survived (`grasp_tests.survived`, with its slip), the simulated time, the phase, and
+  while the test runs the pull's force in N and x the weight. The force is read from the
+  recording (`pull_forces`: the time into the test, and the slip at each control period's
+  start). Encoded with imageio's ffmpeg plugin (imageio-ffmpeg's own ffmpeg binary) as H.264
+  in MP4, yuv420p, even frame sizes; where imageio-ffmpeg finds no ffmpeg the video is a GIF
+  beside it (`hand.gif`, Pillow), and render_run says so. A `.gif` name asks for a GIF.
 
 The drawing model is the same scene with a chequered floor and softer lights added; those
 change no physics, so the recorded states apply to it unchanged.
@@ -31,18 +45,21 @@ Debian package libosmesa6). A `MUJOCO_GL` already set in the environment is trie
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import functools
+import math
 import os
 import subprocess
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from . import grasp_tests as gt
 from .io import atomic
 from .io.run_dir import RunDir
-from .types import MAX_DEPTH, N_SLOTS
 
 GL_BACKENDS = ("egl", "osmesa")
 EXIT_NO_GL = 3  # the child's exit status when it cannot make an OpenGL context
@@ -50,33 +67,84 @@ WIDTH, HEIGHT = 640, 480  # px, the scene's offscreen buffer (scene.build_spec)
 MID_LIFT = 0.6  # the main frame: this far through the lift
 STOPPED_RGBA = (0.2, 0.75, 0.3, 1.0)  # a block stopped on touch (blocks are yellow, palm blue)
 STOPPED_NOTE = "green: stopped on touch"
+NO_PULL = "none"  # VideoOptions.pull: film the episode only
+DEFAULT_PULL = "down"  # the video's pull test: straight down, the way the weight pulls
+# x the object's weight (0.75 N): the middle of grasp_test.pull_levels' ladder, which a firm
+# grip holds and a loose one loses
+DEFAULT_PULL_LEVEL = 5.0
+VIDEO_FPS = 30.0  # frames per second of simulated time, played at the same rate: real time
+CAPTION_HEIGHT = 64  # px, the caption band under each frame: 480 + 64 = 544, a multiple of 16
+VIDEO_SUFFIXES = (".mp4", ".gif")
+
+
+@dataclasses.dataclass(frozen=True)
+class VideoOptions:
+    """What `render_run` films (module doc); raises ValueError on a bad value."""
+
+    out: str | Path | None = None  # default RunDir.hand_video_path; a .gif name writes a GIF
+    pull: str = DEFAULT_PULL  # a grasp_tests.DIRECTIONS name, or NO_PULL
+    pull_level: float = DEFAULT_PULL_LEVEL  # the pull's peak, x the object's weight
+    fps: float = VIDEO_FPS  # frames per second of simulated time, and of the video
+    max_frames: int | None = None  # at most this many frames, spread over the whole span
+
+    def __post_init__(self):
+        if self.pull != NO_PULL and self.pull not in gt.DIRECTIONS:
+            raise ValueError(f"pull {self.pull!r}: expected one of "
+                             f"{', '.join((*gt.DIRECTION_NAMES, NO_PULL))}")
+        if not (math.isfinite(self.pull_level) and self.pull_level > 0):
+            raise ValueError(f"pull level {self.pull_level}: expected a finite number > 0 "
+                             "(x the object's weight)")
+        if not (math.isfinite(self.fps) and self.fps > 0):
+            raise ValueError(f"fps {self.fps}: expected a finite number > 0")
+        if self.max_frames is not None and self.max_frames < 1:
+            raise ValueError(f"max frames {self.max_frames}: expected 1 or more")
+        if self.out is not None and Path(self.out).suffix.lower() not in VIDEO_SUFFIXES:
+            raise ValueError(f"video {self.out}: expected a name ending in "
+                             f"{' or '.join(VIDEO_SUFFIXES)}")
 
 
 def render_run(run_dir: str | Path, out: str | Path | None = None, filmstrip: bool = True,
-               angle_deg: float | None = None, timeout: float = 600.0) -> list[Path]:
+               angle_deg: float | None = None, timeout: float = 600.0, picture: bool = True,
+               video: VideoOptions | None = None) -> list[Path]:
     """Renders a run's best hand mid-grasp (default RunDir.hand_picture_path, and its
-    filmstrip beside it); returns the PNGs written.
+    filmstrip beside it; not if `picture` is False) and, if `video` is given, the video of its
+    grasp through the pull test (default RunDir.hand_video_path); returns the files written.
 
     Runs in a child process with MUJOCO_GL set (module doc); raises RuntimeError with each
-    back end's error if none can draw.
+    back end's error if none can draw. A GIF written in place of an MP4 (no ffmpeg) is said on
+    stderr.
     """
     from .scenarios import load_run
 
+    if not picture and video is None:
+        raise ValueError("nothing to render: neither the picture nor the video")
     run_dir = Path(run_dir)
     load_run(run_dir)  # a missing or broken run directory fails here, not in the child
     out = Path(out) if out is not None else RunDir(run_dir).hand_picture_path
-    atomic.check_writable(out.parent)  # OSError naming the folder, not a renderer's failure
+    if video is not None:
+        video = dataclasses.replace(video, out=Path(video.out) if video.out is not None
+                                    else RunDir(run_dir).hand_video_path)
+    for folder in {*([out.parent] if picture else []), *([video.out.parent] if video else [])}:
+        atomic.check_writable(folder)  # OSError naming the folder, not a renderer's failure
     with RunDir(run_dir).lock():  # one writer per run directory: not while the run evolves
-        return _render_in_child(run_dir, out, filmstrip, angle_deg, timeout)
+        return _render_in_child(run_dir, out, filmstrip, angle_deg, timeout, picture, video)
 
 
 def _render_in_child(run_dir: Path, out: Path, filmstrip: bool, angle_deg: float | None,
-                     timeout: float) -> list[Path]:
+                     timeout: float, picture: bool = True,
+                     video: VideoOptions | None = None) -> list[Path]:
     cmd = [sys.executable, "-m", "mjx_gripper.render", "--run", str(run_dir), "--out", str(out)]
     if not filmstrip:
         cmd.append("--no-filmstrip")
     if angle_deg is not None:
         cmd += ["--angle", repr(float(angle_deg))]
+    if not picture:
+        cmd.append("--no-picture")
+    if video is not None:
+        cmd += [f"--video={video.out}", f"--pull={video.pull}",
+                f"--pull-level={float(video.pull_level)!r}", f"--fps={float(video.fps)!r}"]
+        if video.max_frames is not None:
+            cmd.append(f"--max-frames={int(video.max_frames)}")
     tried = []
     preset = os.environ.get("MUJOCO_GL", "").strip().lower()
     backends = ([preset] if preset else []) + [b for b in GL_BACKENDS if b != preset]
@@ -84,6 +152,9 @@ def _render_in_child(run_dir: Path, out: Path, filmstrip: bool, angle_deg: float
         env = {**os.environ, "MUJOCO_GL": gl, "PYOPENGL_PLATFORM": gl}
         proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
         if proc.returncode == 0:
+            for line in proc.stdout.splitlines():
+                if line.startswith("note: "):
+                    print(line, file=sys.stderr)
             return [Path(line.removeprefix("wrote ").strip())
                     for line in proc.stdout.splitlines() if line.startswith("wrote ")]
         tail = (proc.stderr.strip().splitlines() or ["(no error output)"])[-1]
@@ -103,9 +174,11 @@ def filmstrip_path(out: str | Path) -> Path:
 # ------------------------------------------------------------ in-process (GL already chosen)
 
 
-def simulate_hand(cfg, genome, angle: float, offset=(0.0, 0.0)) -> dict[str, Any]:
+def simulate_hand(cfg, genome, angle: float, offset=(0.0, 0.0), pull=None) -> dict[str, Any]:
     """One hand in one sample on MuJoCo C, recorded every control period; an evolved hand
     (`genome.controller` not None) runs its own controller genes, otherwise the script.
+    `pull` (float[3], the peak in object weights; `pull_vector`), if given, adds the pull test
+    after the episode (grasp_tests.py), recorded too.
 
     The model holds only the hand's active blocks (`scene.build_hand_sensor_model`); a hand
     with no block at all runs on the superset with every block parked (the model the
@@ -113,8 +186,9 @@ def simulate_hand(cfg, genome, angle: float, offset=(0.0, 0.0)) -> dict[str, Any
 
     Returns dict: model (the simulated MjModel), idx, reduced (bool, the hand-only model),
     states float64[K, nstate] (full physics), ctrls float64[K, nu] (the controls of each
-    period), times float[K] s, outcome (Outcome, [1]), stopped bool[K, 5, 3]
-    (`stopped_blocks`).
+    period), times float[K] s, outcome (Outcome, [1]; with a pull, at the test's end), stopped
+    bool[K, 5, 3] (`stopped_blocks`), pull (float64[3] or None), episode_periods (int, the
+    episode's control periods: the test's first is this index), test_start (s).
     """
     import jax
 
@@ -134,18 +208,80 @@ def simulate_hand(cfg, genome, angle: float, offset=(0.0, 0.0)) -> dict[str, Any
     record: list = []
     genes = None if genome.controller is None else jax.tree.map(
         lambda x: np.asarray(x)[None], genome.controller)  # one world: a leading axis of 1
+    if pull is not None:
+        pull = np.asarray(pull, np.float64).reshape(3)
     world = as_worlds(active[None], length[None], height[None], [angle],
-                      np.reshape(offset, (1, 2)), [1.0], [idx.gap], genes)
+                      np.reshape(offset, (1, 2)), [1.0], [idx.gap], genes,
+                      None if pull is None else pull[None])
     try:
         outcome = roll.simulate_models([model], idx, world, record=record)
     finally:
         roll.close()
     states = np.stack([s[0] for s, _ in record])
     ctrls = np.stack([c[0] for _, c in record])
-    dt = cfg.controller.control_substeps * cfg.world.timestep
+    n_sub = cfg.controller.control_substeps
+    dt = n_sub * cfg.world.timestep
+    n_episode = cfg.world.num_steps // n_sub
     return {"model": model, "idx": idx, "reduced": reduced, "states": states, "ctrls": ctrls,
             "times": np.arange(len(record)) * dt, "outcome": outcome,
-            "stopped": stopped_blocks(ctrls, idx, active)}
+            "stopped": stopped_blocks(ctrls, idx, active), "pull": pull,
+            "episode_periods": n_episode, "test_start": n_episode * dt}
+
+
+def pull_vector(direction: str, level: float) -> np.ndarray | None:
+    """float64[3]: a pull's peak in object weights, `level` x the unit vector of `direction`
+    (grasp_tests.DIRECTIONS); None for NO_PULL."""
+    if direction == NO_PULL:
+        return None
+    return float(level) * np.asarray(gt.DIRECTIONS[direction], np.float64)
+
+
+def pull_forces(sim: dict[str, Any], cfg) -> np.ndarray:
+    """float64[K, 3], N: the pull's force at the start of each recorded control period (0
+    outside the test), read from the recording the way the backend sets it
+    (`grasp_tests.pull_force`): the time into the test, and the slip so far, here the object's
+    largest displacement in the hand over the recorded periods' starts (the backend's also
+    sees the steps between them, so it may stop the force a period or so earlier)."""
+    forces = np.zeros((len(sim["states"]), 3))
+    n0 = sim["episode_periods"]
+    if sim.get("pull") is None or n0 >= len(forces):
+        return forces
+    nq = sim["model"].nq
+    place = gt.hand_place(np, sim["states"][n0:, 1:1 + nq], sim["idx"])
+    slip = np.maximum.accumulate(np.linalg.norm(place - place[0], axis=-1))
+    tau = sim["times"][n0:] - sim["test_start"]
+    forces[n0:] = gt.pull_force(np, tau, sim["pull"][None, :], slip, cfg)
+    return forces
+
+
+def object_shown(sim: dict[str, Any]) -> np.ndarray:
+    """bool[K]: the object has appeared (it waits far away, scene.PARK_XY, until then)."""
+    oq = 1 + sim["idx"].object_qpos  # full-physics state: time, then qpos
+    return np.linalg.norm(sim["states"][:, oq:oq + 2], axis=-1) < 1.0
+
+
+def video_frames(sim: dict[str, Any], fps: float = VIDEO_FPS,
+                 max_frames: int | None = None) -> np.ndarray:
+    """int[N]: the recorded control periods to film, from the lift's start (the object's
+    appearance where the hand did not lift within the episode) to the last one: the period
+    nearest every 1/fps s of simulated time, or `max_frames` of them spread evenly from the
+    first to the last."""
+    times = sim["times"]
+    last = len(times) - 1
+    dt = float(times[1] - times[0]) if last > 0 else 1.0
+    lift = float(sim["outcome"].lift_time[0])
+    if 0 <= lift < sim["test_start"]:  # a script may lift only during a test: not lift-off
+        first = int(np.clip(np.rint(lift / dt), 0, last))
+    else:
+        shown = np.flatnonzero(object_shown(sim))
+        first = int(shown[0]) if len(shown) else 0
+    span = float(times[last] - times[first])
+    n = int(np.floor(span * fps + 1e-9)) + 1
+    if max_frames is not None and n > max_frames:
+        targets = np.linspace(times[first], times[last], max_frames)
+    else:
+        targets = times[first] + np.arange(n) / fps
+    return np.clip(np.rint(targets / dt).astype(int), first, last)
 
 
 def stopped_blocks(ctrls: np.ndarray, idx, active) -> np.ndarray:
@@ -260,6 +396,8 @@ def block_geoms(model) -> np.ndarray:
     the model has no such block."""
     import mujoco
 
+    from .types import MAX_DEPTH, N_SLOTS
+
     return np.array([[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"block_{s}_{d}")
                       for d in range(MAX_DEPTH)] for s in range(N_SLOTS)])
 
@@ -351,18 +489,37 @@ def _save_filmstrip(path: Path, images: Sequence[np.ndarray], titles: Sequence[s
 
 
 def render_hand(cfg, genome, out: str | Path, filmstrip: bool = True,
-                angle_deg: float | None = None) -> list[Path]:
+                angle_deg: float | None = None, picture: bool = True,
+                video: VideoOptions | None = None,
+                note_fn: Callable[[str], None] | None = None) -> list[Path]:
     """Simulates one hand in one sample (default training sample 0, no noise) and writes
-    the mid-grasp PNG (and the filmstrip); in this process, so MUJOCO_GL must be usable."""
+    the mid-grasp PNG (and the filmstrip) unless `picture` is False, and the video if `video`
+    is given (its `out` set; the pull test simulated apart, so the episode's outcome class is
+    the one without it); in this process, so MUJOCO_GL must be usable."""
     from .fitness import CLASS_NAMES, classify
-    from .genome import describe
 
-    out = Path(out)
     if angle_deg is None:
         angle_deg = float(cfg.object.angles[0])
     sim = simulate_hand(cfg, genome, np.deg2rad(angle_deg))
-    frames = key_frames(sim, cfg)
     outcome = CLASS_NAMES[int(classify(sim["outcome"], cfg)[0])]
+    written = _write_pictures(cfg, genome, sim, out, filmstrip, angle_deg,
+                              outcome) if picture else []
+    if video is not None:
+        pull = pull_vector(video.pull, video.pull_level)
+        filmed = sim if pull is None else simulate_hand(cfg, genome, np.deg2rad(angle_deg),
+                                                        pull=pull)
+        written.append(render_video(cfg, genome, filmed, video.out, angle_deg, outcome,
+                                    video.fps, video.max_frames, note_fn))
+    return written
+
+
+def _write_pictures(cfg, genome, sim: dict[str, Any], out: str | Path, filmstrip: bool,
+                    angle_deg: float, outcome: str) -> list[Path]:
+    """The mid-grasp PNG and (if `filmstrip`) the filmstrip of a recorded episode."""
+    from .genome import describe
+
+    out = Path(out)
+    frames = key_frames(sim, cfg)
     order = ("appear", "contact", "mid_lift", "end")
     images = render_frames(cfg, genome, sim, [frames[k] for k in order])
     evolved = genome.controller is not None
@@ -383,6 +540,154 @@ def render_hand(cfg, genome, out: str | Path, filmstrip: bool = True,
     return written
 
 
+# ------------------------------------------------------------ the video
+
+
+def video_captions(cfg, genome, sim: dict[str, Any], frames: Sequence[int], angle_deg: float,
+                   episode_class: str) -> list[list[str]]:
+    """Three caption lines per filmed frame: the hand; the object, sample, outcome and pull
+    result; the simulated time, phase and (during the test) the pull's force."""
+    from .fitness import Outcome
+    from .genome import describe
+
+    evolved = genome.controller is not None
+    head = describe(genome) + (f"; {STOPPED_NOTE}" if evolved else "")
+    o = cfg.object
+    result = f"{o.size} {o.shape}, sample at {angle_deg:g} deg: {episode_class}"
+    pull = sim.get("pull")
+    direction, level = gt.describe_pull(pull) if pull is not None else (NO_PULL, 0.0)
+    if pull is not None:
+        out = Outcome(*(np.asarray(x) for x in sim["outcome"]))
+        held = bool(gt.survived(out, cfg)[0])
+        result += (f"; pull {level:g} x weight {direction}: "
+                   f"{'survived' if held else 'not survived'} "
+                   f"(slip {1000 * float(out.slip[0]):.1f} mm)")
+    forces = pull_forces(sim, cfg)
+    w = gt.weight(cfg)
+    c = cfg.controller
+    lift = float(sim["outcome"].lift_time[0])
+    lift_end = lift + c.lift_height / c.lift_speed
+    captions = []
+    for k in frames:
+        t = float(sim["times"][k])
+        if pull is not None and k >= sim["episode_periods"]:
+            f = float(np.linalg.norm(forces[k]))
+            phase = (f"pull test: {f:.2f} N = {f / w:.1f} x weight {direction}"
+                     if f > 0 or k == sim["episode_periods"] else
+                     "pull test: slipped out, the force is off")
+        elif lift < 0 or t < lift:
+            phase = "never lifted" if lift < 0 else "before the lift"
+        else:
+            phase = "lifting" if t < lift_end else "holding up"
+        line = f"t = {t:.2f} s   {phase}"
+        if evolved:
+            line += f"   ({int(sim['stopped'][k].sum())} stopped)"
+        captions.append([head, result, line])
+    return captions
+
+
+@functools.cache
+def _font(size: int):
+    """DejaVu Sans (matplotlib's own font) at `size` px; Pillow's default if it is missing."""
+    from matplotlib import font_manager
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.truetype(font_manager.findfont("DejaVu Sans"), size)
+    except OSError:
+        return ImageFont.load_default()
+
+
+def caption_band(lines: Sequence[str], width: int, height: int = CAPTION_HEIGHT,
+                 size: int = 14) -> np.ndarray:
+    """uint8[height, width, 3]: the lines in dark grey on white, each shrunk (to 8 px) until
+    it fits the width."""
+    from PIL import Image, ImageDraw
+
+    band = Image.new("RGB", (width, height), (255, 255, 255))
+    draw = ImageDraw.Draw(band)
+    pad, step = 6, height // max(len(lines), 1)
+    for i, line in enumerate(lines):
+        px = size
+        while px > 8 and draw.textlength(line, font=_font(px)) > width - 2 * pad:
+            px -= 1
+        draw.text((pad, 2 + i * step), line, fill=(30, 30, 30), font=_font(px))
+    return np.asarray(band)
+
+
+def with_caption(image: np.ndarray, lines: Sequence[str]) -> np.ndarray:
+    """uint8[H + CAPTION_HEIGHT, W, 3]: the image with its caption band under it."""
+    return np.concatenate([image, caption_band(lines, image.shape[1])], axis=0)
+
+
+def h264_encoder() -> str | None:
+    """The ffmpeg binary imageio-ffmpeg uses (its wheel's own, or IMAGEIO_FFMPEG_EXE), or None
+    where it finds none (or is not installed)."""
+    try:
+        import imageio_ffmpeg
+
+        return imageio_ffmpeg.get_ffmpeg_exe()
+    except (ImportError, RuntimeError):
+        return None
+
+
+def video_path(out: str | Path) -> tuple[Path, str | None]:
+    """(the path to write, a note or None): a `.mp4` name becomes `.gif` where no H.264
+    encoder is found (`h264_encoder`)."""
+    out = Path(out)
+    if out.suffix.lower() == ".mp4" and h264_encoder() is None:
+        gif = out.with_suffix(".gif")
+        return gif, (f"no ffmpeg for an MP4 (pip install imageio-ffmpeg): the video is a GIF, "
+                     f"{gif}")
+    return out, None
+
+
+def _even(frame: np.ndarray) -> np.ndarray:
+    """The frame padded (edge pixels repeated) to an even height and width (yuv420p)."""
+    h, w = frame.shape[:2]
+    return np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+
+
+def write_video(path: str | Path, frames: Sequence[np.ndarray], fps: float) -> Path:
+    """Writes RGB frames (uint8[H, W, 3], one size) as a video played at `fps`: H.264 in MP4
+    (yuv420p, sizes made even) for a `.mp4` path, an endlessly looping GIF for `.gif`;
+    atomically. Returns the path."""
+    import imageio.v3 as iio
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    frames = [np.ascontiguousarray(f[..., :3], dtype=np.uint8) for f in frames]
+    if not frames:
+        raise ValueError("write_video: no frames")
+    if suffix == ".mp4":
+        data = iio.imwrite("<bytes>", [_even(f) for f in frames], extension=".mp4",
+                           plugin="FFMPEG", fps=fps, codec="libx264", pixelformat="yuv420p",
+                           macro_block_size=2, ffmpeg_log_level="error",
+                           output_params=["-movflags", "+faststart"])
+    elif suffix == ".gif":  # Pillow: each frame's duration in ms, looping
+        data = iio.imwrite("<bytes>", frames, extension=".gif", plugin="pillow",
+                           duration=1000.0 / fps, loop=0)
+    else:
+        raise ValueError(f"write_video: {path.name}: expected a .mp4 or .gif name")
+    return atomic.write_bytes(path, data)
+
+
+def render_video(cfg, genome, sim: dict[str, Any], out: str | Path, angle_deg: float,
+                 episode_class: str, fps: float = VIDEO_FPS, max_frames: int | None = None,
+                 note_fn: Callable[[str], None] | None = None) -> Path:
+    """Films a recorded simulation (`simulate_hand`, with or without a pull) from lift-off to
+    its end (`video_frames`), captions every frame and writes the video (`video_path`: a GIF
+    where no H.264 encoder is found, said through `note_fn`); returns the path written."""
+    path, note = video_path(out)
+    if note and note_fn is not None:
+        note_fn(note)
+    frames = [int(k) for k in video_frames(sim, fps, max_frames)]
+    images = render_frames(cfg, genome, sim, frames)
+    captions = video_captions(cfg, genome, sim, frames, angle_deg, episode_class)
+    return write_video(path, [with_caption(img, lines)
+                              for img, lines in zip(images, captions, strict=True)], fps)
+
+
 def stopped_note(sim: dict[str, Any], frame: int, genome) -> str:
     """The single picture's legend: 'green: stopped on touch (3 of 12 blocks)'."""
     n = int(np.asarray(genome.active, bool).sum())
@@ -390,18 +695,27 @@ def stopped_note(sim: dict[str, Any], frame: int, genome) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """`python -m mjx_gripper.render --run DIR [--out PNG]` (what render_run runs)."""
+    """`python -m mjx_gripper.render --run DIR [--out PNG] [--video MP4 ...]` (what
+    render_run runs)."""
     p = argparse.ArgumentParser(prog="python -m mjx_gripper.render",
                                 description="render a run's best hand (MUJOCO_GL must be set)")
     p.add_argument("--run", required=True)
     p.add_argument("--out")
     p.add_argument("--angle", type=float)
     p.add_argument("--no-filmstrip", action="store_true")
+    p.add_argument("--no-picture", action="store_true")
+    p.add_argument("--video", help="the video to write (none without it)")
+    p.add_argument("--pull", default=DEFAULT_PULL)
+    p.add_argument("--pull-level", type=float, default=DEFAULT_PULL_LEVEL)
+    p.add_argument("--fps", type=float, default=VIDEO_FPS)
+    p.add_argument("--max-frames", type=int)
     args = p.parse_args(argv)
     from .scenarios import load_run
 
     cfg, genome, _ = load_run(args.run)
     out = Path(args.out) if args.out else RunDir(args.run).hand_picture_path
+    video = None if args.video is None else VideoOptions(
+        Path(args.video), args.pull, args.pull_level, args.fps, args.max_frames)
     try:
         import mujoco
 
@@ -410,7 +724,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"no OpenGL context with MUJOCO_GL={os.environ.get('MUJOCO_GL')}: "
               f"{type(e).__name__}: {e}", file=sys.stderr)
         return EXIT_NO_GL
-    for path in render_hand(cfg, genome, out, not args.no_filmstrip, args.angle):
+    for path in render_hand(cfg, genome, out, not args.no_filmstrip, args.angle,
+                            not args.no_picture, video,
+                            lambda note: print(f"note: {note}", flush=True)):
         print(f"wrote {path}", flush=True)
     return 0
 

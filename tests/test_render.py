@@ -1,28 +1,43 @@
-"""Rendering the best hand (render.py): offscreen PNGs of a real (tiny) run, key frames."""
+"""Rendering the best hand (render.py): offscreen PNGs of a real (tiny) run, key frames, and
+the video of its grasp through a pull test (MP4, GIF fallback)."""
 
 import dataclasses
 
+import imageio.v2 as iio2
+import imageio.v3 as iio
 import numpy as np
 import pytest
 from matplotlib.image import imread
 
 from mjx_gripper import controller_genes as cg
-from mjx_gripper import runner
+from mjx_gripper import grasp_tests as gt
+from mjx_gripper import render, runner
 from mjx_gripper.config import load_config, to_toml
-from mjx_gripper.genome import Genome, save_json
+from mjx_gripper.genome import Genome, describe, save_json
 from mjx_gripper.io import atomic
 from mjx_gripper.io.run_dir import RunDir
 from mjx_gripper.reference import load_reference_hands
 from mjx_gripper.render import (
+    CAPTION_HEIGHT,
+    HEIGHT,
     STOPPED_RGBA,
+    WIDTH,
+    VideoOptions,
     block_geoms,
     drawing_spec,
     filmstrip_path,
     key_frames,
     paint_stopped,
+    pull_forces,
+    pull_vector,
     render_run,
     simulate_hand,
     stopped_blocks,
+    video_captions,
+    video_frames,
+    video_path,
+    with_caption,
+    write_video,
 )
 
 # 1200 steps (1.08 s): the lift starts within the episode, so 'mid-lift' is a lift frame
@@ -86,12 +101,167 @@ def test_key_frames_follow_the_script():
 
 @pytest.mark.slow  # a second GL process: the slower tier
 def test_cli_render(run_dir, tmp_path, capsys):
+    """The picture and (by default) a short video: what `make render ARGS="--max-frames 3"`
+    writes."""
     from mjx_gripper.cli import main
 
-    out = tmp_path / "hand.png"
-    assert main(["render", "--run", str(run_dir), "--out", str(out), "--no-filmstrip"]) == 0
-    assert out.exists() and f"wrote {out}" in capsys.readouterr().out
+    out, video = tmp_path / "hand.png", tmp_path / "hand.mp4"
+    assert main(["render", "--run", str(run_dir), "--out", str(out), "--no-filmstrip",
+                 "--video-out", str(video), "--max-frames", "3"]) == 0
+    printed = capsys.readouterr().out
+    assert out.exists() and f"wrote {out}" in printed and f"wrote {video}" in printed
+    assert iio.imread(video, index=None, plugin="FFMPEG").shape[0] == 3
     assert main(["render", "--run", str(tmp_path / "missing")]) == 2
+
+
+# ------------------------------------------------------------ the video
+
+PULL_TINY = {**TINY, "world.num_steps": 2000}  # 1.8 s: the reference hand holds the sphere
+
+
+@pytest.fixture(scope="module")
+def pulled():
+    """The reference hand 'medium_sphere' on the medium sphere with a pull test: 5 x the
+    weight down (held), 100 x (slips out)."""
+    cfg = load_config(overrides=PULL_TINY)
+    h = load_reference_hands()["medium_sphere"]
+    genome = Genome(h.active, h.length, h.height)
+    sims = {k: simulate_hand(cfg, genome, 0.0, pull=pull_vector("down", k)) for k in (5.0, 100.0)}
+    return cfg, genome, sims
+
+
+@pytest.fixture(scope="module")
+def video_run(tmp_path_factory):
+    """A run directory holding the reference hand 'medium_sphere' (nothing evolved)."""
+    cfg = load_config(overrides=TINY)
+    rd = RunDir(tmp_path_factory.mktemp("video") / "run")
+    rd.path.mkdir()
+    atomic.write_text(rd.config_path, to_toml(cfg))
+    h = load_reference_hands()["medium_sphere"]
+    save_json(rd.best_genome_path, Genome(h.active, h.length, h.height))
+    return rd
+
+
+def test_the_pull_test_is_recorded_and_its_force_read_back(pulled):
+    """The record runs on through the test; the force is 0 in the episode, ramps to 5 x the
+    weight (straight down) and stays there while the hand holds; at 100 x it stops once the
+    sphere has slipped out."""
+    cfg, _, sims = pulled
+    sim = sims[5.0]
+    n0 = sim["episode_periods"]
+    assert n0 == cfg.world.num_steps // cfg.controller.control_substeps
+    assert len(sim["states"]) == n0 + gt.num_periods(cfg, True, False)
+    assert bool(gt.survived(sim["outcome"], cfg)[0])
+    f = pull_forces(sim, cfg)
+    assert not f[:n0 + 1].any()  # none in the episode, 0 at the test's start
+    np.testing.assert_allclose(f[:, :2], 0.0)
+    tau = sim["times"][n0:] - sim["test_start"]
+    want = np.clip(tau / cfg.grasp_test.pull_ramp, 0, 1) * 5.0 * gt.weight(cfg)
+    np.testing.assert_allclose(-f[n0:, 2], want, rtol=1e-12)
+    lost = sims[100.0]
+    assert not gt.survived(lost["outcome"], cfg)[0]
+    f = np.linalg.norm(pull_forces(lost, cfg), axis=-1)
+    assert f[n0 + 1] > 0 and f[-1] == 0.0  # on, then off once the sphere slipped out
+
+
+def test_video_frames_run_from_lift_off_to_the_tests_end(pulled):
+    """One frame per 1/30 s of simulated time from the lift's start; with max_frames, that
+    many spread from the first to the last recorded period."""
+    _, _, sims = pulled
+    sim = sims[5.0]
+    times, last = sim["times"], len(sim["times"]) - 1
+    dt = times[1] - times[0]
+    frames = video_frames(sim)
+    assert frames[0] == round(sim["outcome"].lift_time[0] / dt)
+    assert np.all(np.abs(np.diff(times[frames]) - 1 / 30) <= dt + 1e-12)  # each within dt/2
+    assert times[last] - times[frames[-1]] < 1 / 30
+    few = video_frames(sim, max_frames=4)
+    assert len(few) == 4 and few[0] == frames[0] and few[-1] == last
+    assert np.all(np.diff(few) > 0)
+    assert abs(len(video_frames(sim, fps=10.0)) - len(frames) / 3) <= 1
+
+
+def test_video_captions_say_hand_object_outcome_time_and_force(pulled):
+    cfg, genome, sims = pulled
+    sim = sims[5.0]
+    n0 = sim["episode_periods"]
+    frames = [int(video_frames(sim)[0]), n0 + 30]
+    lift, test = video_captions(cfg, genome, sim, frames, 0.0, "hold")
+    assert lift[0] == test[0] == describe(genome)
+    assert lift[1] == test[1]
+    assert lift[1].startswith("medium sphere, sample at 0 deg: hold; pull 5 x weight down: "
+                              "survived (slip ")
+    assert lift[2].startswith("t = 0.4") and lift[2].endswith("lifting")
+    f = 5.0 * gt.weight(cfg)  # past the ramp: the full force
+    t = sim["times"][n0 + 30]
+    assert test[2] == f"t = {t:.2f} s   pull test: {f:.2f} N = 5.0 x weight down"
+    lost = video_captions(cfg, genome, sims[100.0], [len(sims[100.0]["times"]) - 1], 0.0, "hold")
+    assert "not survived" in lost[0][1] and lost[0][2].endswith("slipped out, the force is off")
+    img = with_caption(np.zeros((HEIGHT, WIDTH, 3), np.uint8), test)
+    assert img.shape == (HEIGHT + CAPTION_HEIGHT, WIDTH, 3) and (img[HEIGHT:] < 128).mean() > 0.01
+
+
+def test_the_video_options_are_checked():
+    for bad, words in (({"pull": "sideways"}, "expected one of up, down"),
+                       ({"pull_level": 0.0}, "pull level 0.0"), ({"fps": float("nan")}, "fps"),
+                       ({"max_frames": 0}, "max frames 0"), ({"out": "v.avi"}, ".mp4 or .gif")):
+        with pytest.raises(ValueError, match=words):
+            VideoOptions(**bad)
+    assert pull_vector("none", 5.0) is None
+    np.testing.assert_array_equal(pull_vector("-y", 2.0), [0.0, -2.0, 0.0])
+
+
+def test_cli_render_checks_the_video_options_first(video_run, capsys):
+    """A bad video option is one line and status 2, before any rendering."""
+    from mjx_gripper.cli import main
+
+    run = ["render", "--run", str(video_run.path)]
+    for extra, words in ((["--no-picture", "--no-video"], "nothing to render"),
+                         (["--pull-level", "0"], "pull level 0.0"),
+                         (["--fps", "-1"], "fps -1.0"),
+                         (["--video-out", "v.avi"], ".mp4 or .gif")):
+        assert main(run + extra) == 2
+        assert words in capsys.readouterr().err
+    for extra in (["--pull", "sideways"], ["--max-frames", "0"]):
+        with pytest.raises(SystemExit) as e:
+            main(run + extra)
+        assert e.value.code == 2
+
+
+def test_a_gif_where_no_h264_encoder_is_found(tmp_path, monkeypatch):
+    """The fallback: with no ffmpeg an .mp4 name becomes .gif (with a note), and the GIF holds
+    every frame; a .gif name is written as a GIF anyway."""
+    frames = [with_caption(np.full((48, 64, 3), 40 * i, np.uint8), [f"frame {i}"])
+              for i in range(5)]
+    assert video_path(tmp_path / "v.mp4") == (tmp_path / "v.mp4", None)
+    monkeypatch.setattr(render, "h264_encoder", lambda: None)
+    path, note = video_path(tmp_path / "v.mp4")
+    assert path == tmp_path / "v.gif" and "GIF" in note
+    assert write_video(path, frames, 30.0) == path
+    got = iio.imread(path, index=None)
+    assert got.shape[:3] == (5, 48 + CAPTION_HEIGHT, 64)
+    with pytest.raises(ValueError, match="expected a .mp4 or .gif"):
+        write_video(tmp_path / "v.avi", frames, 30.0)
+
+
+@pytest.mark.slow  # a GL process (12 s, most of it importing the backends): the slower tier
+def test_render_run_writes_a_short_mp4(video_run):
+    """What `make render` adds on a CPU with a few frames: RUN/plots/hand.mp4, H.264 (yuv420p)
+    at 30 fps, exactly the frames asked for, each the picture's size with the caption under
+    it, showing the scene (not one colour) and the caption (dark text on white)."""
+    written = render_run(video_run.path, picture=False, video=VideoOptions(max_frames=4))
+    out = video_run.hand_video_path
+    assert written == [out] and not video_run.hand_picture_path.exists()
+    assert out.stat().st_size > 10_000
+    frames = iio.imread(out, index=None, plugin="FFMPEG")
+    assert frames.shape == (4, HEIGHT + CAPTION_HEIGHT, WIDTH, 3)
+    meta = iio2.get_reader(out, format="FFMPEG").get_meta_data()
+    assert meta["codec"] == "h264" and meta["pix_fmt"].startswith("yuv420p")
+    assert meta["fps"] == 30.0
+    scene, caption = frames[:, :HEIGHT] / 255.0, frames[:, HEIGHT:] / 255.0
+    assert scene.std() > 0.05 and colour_shares(scene[0])[0] > 0.005  # the sphere is there
+    assert np.median(caption) > 0.9 and (caption < 0.5).mean() > 0.01
+    assert not np.array_equal(frames[0], frames[-1])
 
 
 # ------------------------------------------------------------ the evolved controller

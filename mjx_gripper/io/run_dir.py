@@ -9,6 +9,8 @@
       population.npz       final population (active, length, height) and fitness
       plots/fitness.png    fitness curve
       plots/hand.png       picture of the best hand mid-grasp (`mjx-gripper render`, render.py)
+      plots/hand.mp4       video of its grasp from lift-off through a pull test (the same;
+                           hand.gif where no H.264 encoder is installed)
       best_hand.xml        standalone MJCF of the best hand (io/mjcf_export.py)
       checkpoint/          state.npz + state.json (io/checkpoint.py)
       .writer              the PID of the process writing the directory now (RunDir.lock)
@@ -180,6 +182,7 @@ class RunDir:
     plots_dir = property(lambda self: self.path / "plots")
     fitness_plot_path = property(lambda self: self.plots_dir / "fitness.png")
     hand_picture_path = property(lambda self: self.plots_dir / "hand.png")
+    hand_video_path = property(lambda self: self.plots_dir / "hand.mp4")
     hand_xml_path = property(lambda self: self.path / "best_hand.xml")
     checkpoint_dir = property(lambda self: self.path / "checkpoint")
     robustness_dir = property(lambda self: self.path / "robustness")
