@@ -16,10 +16,25 @@ A sweep directory holds run directories `<shape>-<size>/seed-<k>/` (sweep.py, ev
    `blocks_by_size.png` (mean number of blocks of the best hands by size),
    `per_angle_success.png` (share of hands holding at each training angle; with the noisy
    trials of robustness scenario 1 where runs have them) and `success_vs_size.png` (robustness
-   scenario 4, only where runs have robustness results);
+   scenario 4, only where runs have robustness results) and `pull_survival.png` (below);
 4. writes `report.md`: our numbers beside the thesis's (28% / 39% / 33% of hands held in all /
    some / no samples; per object, the share of hands held in all samples: spheres 93%,
    capsules 17%, rectangles 3%, cylinders 0%).
+
+The pull test (grasp_tests.py; ours): every hand held in all its training samples is also
+pulled (`pull_runs`), in one batched evaluation per object world (held hands x training samples
+x the six directions x the ladder `pull_levels`: the run's grasp_test.pull_levels with 1 and 3
+added): a force on the object's centre after the episode, ramped to k x the object's weight
+and held. A hand **survives a pull of k x its weight** when, in every training sample and every
+direction, the object stayed held (class hold at the end) and slipped at most
+grasp_test.tolerance in the hand, at k and at every lower level of the ladder. hands.csv gains
+`pull_k` (the largest such k; 0: not even the lowest level), `pull_k_<direction>` (the same per
+direction), `pull_1x` and `pull_3x` (empty for hands not held in all samples, which are not
+pulled); report.md's table per object the share of its held hands surviving 1 x and 3 x; and
+`pull_survival.png` the share of held hands surviving each level, one line per object. The cost
+is 6 x len(ladder) worlds (48 with the default ladder) per held hand and training sample, each
+the run's episode plus the test's 0.5 s; `write_report(pull=False)` (`mjx-gripper report
+--no-pull`) skips it.
 
 A run evolved with `controller.kind = "evolved"` has a best hand with its own controller
 (`genome.controller`, restored from best_genome.json): its `hand` cell (`genome.describe`) ends
@@ -31,6 +46,7 @@ the block's stall cap, press or stop on touch) and its lift rule (`controller_ro
 from __future__ import annotations
 
 import dataclasses
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -45,6 +61,7 @@ from .config import SHAPES, SIZES, Config
 from .controller import stall_caps
 from .fitness import CLASS_NAMES
 from .genome import Genome, describe, num_blocks, stack
+from .grasp_tests import DIRECTION_NAMES, largest_held, survived
 from .io import atomic
 from .io.run_dir import RunDir, find_run_dirs, grid_run_dirs
 from .judging import (
@@ -62,7 +79,7 @@ from .samples import training_samples
 from .scenario_plots import SHAPE_NAMES
 from .scenarios import Evaluators, load_run, world_key
 from .tables import read_csv, write_csv
-from .trials import SCENARIOS, training_angles
+from .trials import SCENARIOS, training_angles, with_pulls
 from .types import MAX_DEPTH, N_SLOTS
 
 CATEGORY_COLORS = {ALL: "#2e9d4f", SOME: "#f0a030", NONE: "#b8b8b8"}
@@ -70,10 +87,13 @@ SIZE_COLORS = {"small": "#8fb3d9", "medium": "#3f7fbf", "large": "#1f3f73"}
 SHAPE_COLORS = {"sphere": "#d95f02", "capsule": "#1b9e77", "box": "#7570b3",
                 "cylinder": "#e7298a"}
 FIGURES = ("fitness_curves.png", "success_breakdown.png", "blocks_by_size.png",
-           "per_angle_success.png", "success_vs_size.png")
+           "per_angle_success.png", "success_vs_size.png", "pull_survival.png")
+REPORT_PULLS = (1.0, 3.0)  # x the object's weight: report.md's pull columns (module doc)
+PULL_FIELDS = ("pull_k", *(f"pull_k_{d}" for d in DIRECTION_NAMES),
+               *(f"pull_{k:g}x" for k in REPORT_PULLS))
 HAND_FIELDS = ("shape", "size", "seed", "generations", "num_blocks", "hand", "fitness",
                "judged_fitness", "category", "credit", "success_rate", "drop_rate", "fail_rate",
-               "outcomes", "num_steps", "population", "run_dir")
+               "outcomes", *PULL_FIELDS, "num_steps", "population", "run_dir")
 
 
 @dataclasses.dataclass
@@ -149,6 +169,49 @@ def judge_runs(runs: Sequence[Run], evaluators: Evaluators) -> list[dict[str, An
                             for s, (a, n) in enumerate(zip(angles, names, strict=True))],
             }
     return rows  # type: ignore[return-value]
+
+
+def pull_levels(cfg: Config) -> np.ndarray:
+    """float64[L]: the report's pull ladder for a run, x the object's weight: its
+    grasp_test.pull_levels with REPORT_PULLS added, increasing."""
+    return np.array(sorted({*map(float, cfg.grasp_test.pull_levels), *REPORT_PULLS}))
+
+
+def pull_runs(runs: Sequence[Run], hands: Sequence[dict[str, Any]], evaluators: Evaluators,
+              progress: Callable[[str], None] = print) -> int:
+    """The pull test of every hand held in all its training samples (module doc), one batched
+    evaluation per object world: fills each hand row's PULL_FIELDS in place (empty for hands
+    not held in all samples). Returns the number of worlds simulated."""
+    by_world: dict[Config, list[int]] = {}
+    for i, (r, h) in enumerate(zip(runs, hands, strict=True)):
+        h.update(dict.fromkeys(PULL_FIELDS, ""))
+        if h["category"] == ALL:
+            by_world.setdefault(world_key(r.cfg), []).append(i)
+    total = 0
+    for world, members in by_world.items():
+        start = time.perf_counter()
+        levels = pull_levels(world)
+        base = training_samples(world)
+        s, d, n = base.num_samples, len(DIRECTION_NAMES), len(levels)
+        per = d * n  # worlds per training sample: sample-major, then direction, then level
+        samples = with_pulls(base, levels)
+        genomes = stack([runs[i].genome for i in members])
+        ev = evaluators.get(world).evaluate(genomes, samples)
+        ok = survived(ev.outcome, world).reshape(len(members), s, d, n)
+        largest = largest_held(levels, ok)  # [H, S, D]
+        for k, i in enumerate(members):
+            h = hands[i]
+            per_dir = largest[k].min(0)  # [D]: the weakest training sample
+            h["pull_k"] = float(per_dir.min())
+            h.update({f"pull_k_{name}": float(v)
+                      for name, v in zip(DIRECTION_NAMES, per_dir, strict=True)})
+            h.update({f"pull_{lv:g}x": bool(h["pull_k"] >= lv) for lv in REPORT_PULLS})
+        worlds = len(members) * s * per
+        total += worlds
+        progress(f"pull test {world.object.size} {world.object.shape}: {len(members)} held "
+                 f"hand(s) x {s} sample(s) x {d} directions x {n} levels = {worlds} worlds "
+                 f"({time.perf_counter() - start:.1f} s)")
+    return total
 
 
 def budget(cfg: Config) -> tuple[int, int, int, str, int]:
@@ -388,6 +451,43 @@ def success_vs_size_figure(rows: Sequence[dict[str, Any]]) -> Figure:
     return fig
 
 
+def pull_survival_figure(hands: Sequence[dict[str, Any]],
+                         levels: Sequence[float]) -> Figure:
+    """The pull test (module doc): the share of each object's held hands surviving each force
+    level of the ladder (in every direction and training sample, and every lower level), one
+    line per object; levels on a log axis."""
+    fig = _figure(6.4, 4.0)
+    ax = fig.add_subplot()
+    levels = np.asarray(sorted(levels), np.float64)
+    drawn = 0
+    for shape in SHAPES:
+        rated = [h["pull_k"] for h in hands if h["shape"] == shape and h["pull_k"] != ""]
+        if not rated:
+            continue
+        k = np.asarray(rated, np.float64)
+        ax.plot(levels, [(k >= lv).mean() for lv in levels], marker="o", lw=1.6,
+                color=SHAPE_COLORS[shape],
+                label=f"{SHAPE_NAMES[shape]} ({len(k)} held hand{'s' * (len(k) != 1)})")
+        drawn += 1
+    if not drawn:
+        ax.text(0.5, 0.5, "no hand was held in all its training samples", ha="center",
+                va="center", transform=ax.transAxes)
+    ax.set_xscale("log")
+    ax.set_xticks(levels, [f"{lv:g}x" for lv in levels])
+    ax.minorticks_off()
+    ax.set_xlabel("pull force (x the object's weight)")
+    ax.set_ylabel("share of held hands surviving")
+    ax.set_ylim(-0.02, 1.05)
+    ax.set_yticks([0, 0.25, 0.5, 0.75, 1], ["0%", "25%", "50%", "75%", "100%"])
+    ax.grid(alpha=0.3)
+    if drawn:
+        ax.legend(fontsize="small", frameon=False)
+    ax.set_title("Pull test: hands held in all samples that survive each force\n(in all six "
+                 "directions and training samples, and every lower force)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
 # ----------------------------------------------------------------------------- report
 
 
@@ -452,10 +552,36 @@ def controller_markdown(runs: Sequence[Run]) -> list[str]:
     return lines
 
 
+def _pull_cell(hands: Sequence[dict[str, Any]], level: float) -> str:
+    """'share (n/m)' of the held hands among `hands` that survive a pull of `level`."""
+    held = [h for h in hands if h["category"] == ALL and h.get("pull_k", "") != ""]
+    n = sum(h["pull_k"] >= level for h in held)
+    return f"{_pct(n / len(held))} ({n}/{len(held)})" if held else "-"
+
+
+def _robustness_cell(name: str, sel: Sequence[dict[str, Any]]) -> str:
+    """A robustness table cell: the share of trials held; the shake's survived share; the
+    pull's share of (placement, direction) pulls surviving 1 x and 3 x."""
+    if name == "pull":
+        n = sum(r["pulls"] for r in sel)
+        if not n:
+            return "-"
+        parts = [f"{k:g}x {_pct(sum(r[f'survived_{k:g}x'] * r['pulls'] for r in sel) / n)}"
+                 for k in REPORT_PULLS if all(f"survived_{k:g}x" in r for r in sel)]
+        return (", ".join(parts) or "-") + f" of {n}"
+    n = sum(r["trials"] for r in sel)
+    if not n:
+        return "-"
+    if name == "shake":
+        return f"survived {_pct(sum(r['survived'] for r in sel) / n)} of {n}"
+    return f"{_pct(sum(r['hold'] for r in sel) / n)} of {n}"
+
+
 def report_markdown(sweep_dir: Path, runs: Sequence[Run], hands: Sequence[dict[str, Any]],
                     robustness: dict[str, list[dict[str, Any]]], figures: Sequence[str],
                     stale: Sequence[Run] = ()) -> str:
-    """report.md's text (`stale`: runs whose robustness tables were left out)."""
+    """report.md's text (`stale`: runs whose robustness tables were left out; hands without
+    the pull test's fields: its columns say '-')."""
     budgets = sorted({budget(r.cfg) for r in runs})
     lines = [f"# Sweep report: `{sweep_dir}`", ""]
     lines.append(f"{len(runs)} evolved hands: "
@@ -500,15 +626,32 @@ def report_markdown(sweep_dir: Path, runs: Sequence[Run], hands: Sequence[dict[s
     for cat in (ALL, SOME, NONE):
         lines.append(f"| {CATEGORY_LABELS[cat]} | {_count(hands, cat)} | "
                      f"{_pct(THESIS_CATEGORIES[cat])} |")
+    pulls = " | ".join(f"held, also survive {k:g} x pull" for k in REPORT_PULLS)
     lines += ["", "## Success per object: share of its hands held in all samples", "",
               "(The thesis's 82% / 15% / 3% / 0% of the 28% of hands held in all samples are "
               "28, 5, 1 and 0 of each object's 30 hands.)", "",
-              "| object | hands | ours | thesis |", "|---|---|---|---|"]
+              f"| object | hands | ours | thesis | {pulls} |",
+              "|---|---|---|---|" + "---|" * len(REPORT_PULLS)]
     for shape in SHAPES:
         sel = [h for h in hands if h["shape"] == shape]
         ours = _count(sel, ALL) if sel else "no runs"
         lines.append(f"| {SHAPE_NAMES[shape]} | {len(sel)} | {ours} | "
-                     f"{_pct(THESIS_OBJECT_SUCCESS[shape])} |")
+                     f"{_pct(THESIS_OBJECT_SUCCESS[shape])} | "
+                     + " | ".join(_pull_cell(sel, k) for k in REPORT_PULLS) + " |")
+    pulled = any(h.get("pull_k", "") != "" for h in hands)
+    lines += ["", "The pull columns (ours, no thesis number): of the object's hands held in all "
+              "samples, the share that also survive a pull of 1 x and 3 x the object's weight. "
+              "After the episode a force on the object's centre rises over "
+              "`grasp_test.pull_ramp` s to k x the weight and stays `grasp_test.pull_hold` s; "
+              "a hand survives k when, in every training sample (no noise) and each of the six "
+              "directions (up, down, +x, -x, +y, -y), the object is still held at the end "
+              "(class hold) and slipped at most `grasp_test.tolerance` in the hand, at k and at "
+              "every lower level of the ladder (the run's `grasp_test.pull_levels`, with 1 and "
+              "3). `hands.csv` has each held hand's largest such k (`pull_k`, and per direction "
+              "`pull_k_<direction>`)"
+              + (";" if pulled else "; no hand was pulled here (none held in all samples, or "
+                 "`--no-pull`);")
+              + " `pull_survival.png` the share surviving each level."]
     lines += ["", "## Per object and size", "",
               "| object | size | seeds | mean best fitness | mean blocks | all / some / none "
               "| mean credit |", "|---|---|---|---|---|---|---|"]
@@ -536,6 +679,9 @@ def report_markdown(sweep_dir: Path, runs: Sequence[Run], hands: Sequence[dict[s
     lines += controller_markdown(runs)
     if robustness:
         lines += ["", "## Robustness (thesis ch. 5): share of trials held", "",
+                  "(pull: the share of (placement, direction) pulls surviving 1 x and 3 x the "
+                  "object's weight and every lower level; shake: the share of trials that "
+                  "survived it; robustness/pull.csv and shake.csv per run have the rest.)", "",
                   "| object | size | seed | " + " | ".join(SCENARIOS) + " |",
                   "|---|---|---|" + "---|" * len(SCENARIOS)]
         keys = list(dict.fromkeys((r["trained_shape"], r["trained_size"], r["seed"])
@@ -546,8 +692,7 @@ def report_markdown(sweep_dir: Path, runs: Sequence[Run], hands: Sequence[dict[s
                 sel = [r for r in robustness.get(name, [])
                        if (r["trained_shape"], r["trained_size"], r["seed"]) == (shape, size,
                                                                                  seed)]
-                n = sum(r["trials"] for r in sel)
-                cells.append(f"{_pct(sum(r['hold'] for r in sel) / n)} of {n}" if n else "-")
+                cells.append(_robustness_cell(name, sel))
             lines.append(f"| {SHAPE_NAMES[shape]} | {size} | {seed} | " + " | ".join(cells)
                          + " |")
     else:
@@ -562,8 +707,9 @@ def report_markdown(sweep_dir: Path, runs: Sequence[Run], hands: Sequence[dict[s
 
 def write_report(sweep_dir: str | Path, backend: str | None = None,
                  evaluators: Evaluators | None = None,
-                 progress: Callable[[str], None] = print) -> Path:
-    """Judges the sweep's hands, draws the figures and writes report.md; returns its path."""
+                 progress: Callable[[str], None] = print, pull: bool = True) -> Path:
+    """Judges the sweep's hands, draws the figures and writes report.md; returns its path
+    (`pull`: run the pull test of the held hands, module doc)."""
     sweep_dir = Path(sweep_dir)
     runs = find_runs(sweep_dir)
     if not runs:
@@ -577,6 +723,11 @@ def write_report(sweep_dir: str | Path, backend: str | None = None,
     evaluators = Evaluators(backend) if own else evaluators
     try:
         hands = judge_runs(runs, evaluators)
+        if pull:
+            pull_runs(runs, hands, evaluators, progress)
+        else:
+            for h in hands:
+                h.update(dict.fromkeys(PULL_FIELDS, ""))
     finally:
         if own:
             evaluators.close()
@@ -602,6 +753,12 @@ def write_report(sweep_dir: str | Path, backend: str | None = None,
         _save(success_vs_size_figure(robustness["size_increments"]), sweep_dir / figures[4])
     else:
         (sweep_dir / "success_vs_size.png").unlink(missing_ok=True)  # stale from an earlier run
+    if pull:
+        figures.append("pull_survival.png")
+        ladder = sorted({float(k) for r in runs for k in pull_levels(r.cfg)})
+        _save(pull_survival_figure(hands, ladder), sweep_dir / "pull_survival.png")
+    else:
+        (sweep_dir / "pull_survival.png").unlink(missing_ok=True)
     path = atomic.write_text(sweep_dir / "report.md",
                              report_markdown(sweep_dir, runs, hands, robustness, figures,
                                              stale))

@@ -1,4 +1,5 @@
-"""The five robustness scenarios, run (docs/design.md, 'Robustness scenarios'; thesis ch. 5).
+"""The robustness scenarios, run (docs/design.md, 'Robustness scenarios'; thesis ch. 5): the
+thesis's five and our two grasp tests (pull and shake, grasp_tests.py).
 
 The scenarios and their trials are defined in trials.py (`SCENARIOS`, `build_trials`), their
 tables in tables.py and their figures in scenario_plots.py; this module evaluates them.
@@ -10,7 +11,11 @@ so for the cylinder each distinct size gets its own compiled superset, on a back
 meshes (MuJoCo C: compiles take milliseconds there; on MJX each size would be a new XLA compile
 of the rollout); its rows say `backend = mujoco`.
 
-`run_robustness(run_dir)` judges a run's best hand in all five and writes, into the run
+The grasp tests run a longer episode (the test's periods after `world.num_steps`), a program
+of its own on the backends that compile one: their batches are padded to their own power of two,
+not to the other scenarios' largest batch.
+
+`run_robustness(run_dir)` judges a run's best hand in all seven and writes, into the run
 directory's `RunDir.robustness_dir`, per scenario its group table (`RunDir.robustness_csv`), its
 trial table (`robustness_trials_csv`) and its figure (`robustness_figure_path`), and the summary
 of all (`robustness_summary_path`). Importing this module loads neither jax nor mujoco.
@@ -33,8 +38,23 @@ from .fitness import Outcome
 from .io import atomic
 from .io.run_dir import RunDir, damaged_file
 from .samples import without_replicas
-from .tables import GROUP_FIELDS, TRIAL_FIELDS, ScenarioResult, tabulate, write_csv
-from .trials import DEFAULT_GROUPS, DEFAULT_TRIALS, SCENARIOS, TrialSet, build_trials
+from .tables import (
+    GROUP_FIELDS,
+    TRIAL_FIELDS,
+    ScenarioResult,
+    summary_line,
+    tabulate,
+    write_csv,
+)
+from .trials import (
+    DEFAULT_GROUPS,
+    DEFAULT_TRIALS,
+    GRASP_SCENARIOS,
+    SCENARIOS,
+    TrialSet,
+    build_trials,
+    scenario_trials,
+)
 
 if TYPE_CHECKING:
     from .genome import Genome
@@ -48,8 +68,9 @@ class Evaluators:
 
     On backends that compile one program per world count, evaluations are padded to a
     power-of-two number of trials, and to at least `min_worlds`, so the scenarios' batches share
-    compiled rollouts: run_robustness sets min_worlds to its largest batch, one compile per
-    object world. Other backends run exactly the trials.
+    compiled rollouts: run_robustness sets min_worlds to its largest batch without a grasp test,
+    one compile per object world. A grasp test's batch (a longer episode: a program of its own)
+    is padded to its own power of two only. Other backends run exactly the trials.
 
     A mesh object (the cylinder) at sizes other than its compiled one (scenario 4) runs on a
     backend that scales meshes (`Backend.scales_meshes`): the chosen one if it can, else
@@ -85,7 +106,8 @@ class Evaluators:
         if scaled_mesh and not ev.backend.scales_meshes:
             ev = self.get(ts.cfg, MESH_SCALING)
         s = ts.samples.num_samples
-        out = ev.evaluate(genome, ts.samples, pad_to=max(_pow2(s), self.min_worlds)).outcome
+        floor = 0 if has_test(ts) else self.min_worlds
+        out = ev.evaluate(genome, ts.samples, pad_to=max(_pow2(s), floor)).outcome
         return Outcome(*(np.asarray(x)[:s] for x in out)), ev.backend.name
 
     def close(self):
@@ -102,11 +124,18 @@ class Evaluators:
 
 def world_key(cfg: Config, num_threads: int = 0) -> Config:
     """The config an Evaluator is built from: the run section reset except the backend and
-    thread count (`num_threads` if given), and the fitness replicas reset (seeds, output folders
-    and the poses a run's fitness uses do not change the world)."""
+    thread count (`num_threads` if given), and the fitness replicas and pull term reset (seeds,
+    output folders and the poses a run's fitness uses do not change the world; the scenarios
+    judge outcome classes, which the pull term does not change, at 7.8 x its cost)."""
     run = dataclasses.replace(type(cfg.run)(), backend=cfg.run.backend,
                               num_threads=num_threads or cfg.run.num_threads)
-    return without_replicas(cfg.replace(run=run, ga=type(cfg.ga)()))
+    fitness = dataclasses.replace(cfg.fitness, pull=type(cfg.fitness)().pull)
+    return without_replicas(cfg.replace(run=run, ga=type(cfg.ga)(), fitness=fitness))
+
+
+def has_test(ts: TrialSet) -> bool:
+    """Whether a TrialSet's trials run a grasp test after the episode (grasp_tests.py)."""
+    return ts.samples.pull is not None or ts.samples.shake is not None
 
 
 def _pow2(n: int) -> int:
@@ -156,12 +185,15 @@ def run_robustness(run_dir: str | Path, trials: int = DEFAULT_TRIALS,
                    scenarios: Iterable[str] = SCENARIOS, num_sizes: int | None = None,
                    num_groups: int = DEFAULT_GROUPS, overrides: dict[str, Any] | None = None,
                    progress: Callable[[str], None] = print,
-                   evaluators: Evaluators | None = None) -> dict[str, Any]:
+                   evaluators: Evaluators | None = None,
+                   grasp_trials: int | None = None) -> dict[str, Any]:
     """Judges a run's best hand in the robustness scenarios; writes RunDir.robustness_dir.
 
     Args:
       run_dir: a run directory (its config and best hand: `load_run`).
       trials: trials per angle (1, 2, 5), random angles (3), and sizes (4, unless num_sizes).
+      grasp_trials: trials per angle of the grasp tests (6 pull, 7 shake); None: their own
+        defaults (trials.DEFAULT_GRASP_TRIALS: pull 5, shake 20) capped at `trials`.
       backend: 'warp', 'mjx', 'mujoco' or 'auto'; None = the run's run.backend.
       seed: the noise seed (same seed, same trials, same tables).
       overrides: dotted config overrides applied to the run's config (e.g. world.num_steps).
@@ -175,8 +207,8 @@ def run_robustness(run_dir: str | Path, trials: int = DEFAULT_TRIALS,
     for name in scenarios:
         if name not in SCENARIOS:
             raise ValueError(f"scenario {name!r}: expected one of {', '.join(SCENARIOS)}")
-    if trials < 1:
-        raise ValueError(f"trials = {trials}: must be >= 1")
+    if trials < 1 or (grasp_trials is not None and grasp_trials < 1):
+        raise ValueError(f"trials = {trials}, grasp_trials = {grasp_trials}: must be >= 1")
     rd = RunDir(run_dir)
     cfg, genome, record = load_run(rd.path)
     if overrides:
@@ -185,13 +217,14 @@ def run_robustness(run_dir: str | Path, trials: int = DEFAULT_TRIALS,
         cfg = cfg.with_overrides({"run.backend": backend})
     with rd.lock():  # one writer per run directory: not while the run evolves
         return _run_robustness(rd, cfg, genome, record, trials, seed, scenarios, num_sizes,
-                               num_groups, progress, evaluators)
+                               num_groups, progress, evaluators, grasp_trials)
 
 
 def _run_robustness(rd: RunDir, cfg: Config, genome, record: dict, trials: int, seed: int,
                     scenarios: list[str], num_sizes: int | None, num_groups: int,
                     progress: Callable[[str], None],
-                    evaluators: Evaluators | None) -> dict[str, Any]:
+                    evaluators: Evaluators | None,
+                    grasp_trials: int | None = None) -> dict[str, Any]:
     from .genome import describe, num_blocks
 
     earlier = rd.current_robustness()  # None: none, or it judged an earlier best hand
@@ -211,28 +244,35 @@ def _run_robustness(rd: RunDir, cfg: Config, genome, record: dict, trials: int, 
     try:
         from .scenario_plots import save_scenario_figure
 
-        sets = {name: build_trials(name, cfg, trials, seed, num_sizes, num_groups)
+        per_angle = {name: scenario_trials(name, trials, grasp_trials) for name in scenarios}
+        sets = {name: build_trials(name, cfg, per_angle[name], seed, num_sizes, num_groups)
                 for name in scenarios}
-        evaluators.min_worlds = _pow2(max(ts.num_trials for v in sets.values() for ts in v))
+        plain = [ts.num_trials for v in sets.values() for ts in v if not has_test(ts)]
+        evaluators.min_worlds = _pow2(max(plain)) if plain else 0
         for name in scenarios:
-            result = run_scenario(name, cfg, genome, evaluators, trials, seed, num_sizes,
-                                  num_groups, trial_sets=sets[name])
+            result = run_scenario(name, cfg, genome, evaluators, per_angle[name], seed,
+                                  num_sizes, num_groups, trial_sets=sets[name])
             write_csv(rd.robustness_csv(name), result.groups, GROUP_FIELDS)
             write_csv(rd.robustness_trials_csv(name), result.trials, TRIAL_FIELDS)
             save_scenario_figure(rd.robustness_figure_path(name), result, cfg, describe(genome))
             summary["scenarios"][name] = {"overall": result.overall(), "groups": result.groups,
-                                          "seconds": result.seconds, **settings}
+                                          "seconds": result.seconds, **settings,
+                                          **_grasp_settings(name, cfg, per_angle[name])}
             # after each scenario: an interrupted call keeps what it finished
             atomic.write_text(rd.robustness_summary_path,
                               json.dumps(summary, indent=2, default=_json) + "\n")
-            o = result.overall()
-            progress(f"{name:<16} {o['trials']:>5} trials  hold {o['success_rate']:6.1%}  "
-                     f"drop {o['drop_rate']:6.1%}  fail {o['fail_rate']:6.1%}  "
-                     f"({result.seconds:.1f} s)")
+            progress(summary_line(result))
     finally:
         if own:
             evaluators.close()
     return summary
+
+
+def _grasp_settings(name: str, cfg: Config, trials: int) -> dict[str, Any]:
+    """A grasp test's own settings in the summary: its trials per angle and [grasp_test]."""
+    if name not in GRASP_SCENARIOS:
+        return {}
+    return {"trials": trials, "grasp_test": dataclasses.asdict(cfg.grasp_test)}
 
 
 def _json(v: Any) -> Any:

@@ -63,9 +63,9 @@ def test_check_worlds_are_the_reference_expectations():
     cfg = load_config(overrides={"object.shape": "sphere", "object.size": "large"})
     worlds, labels, expected = check_worlds(cfg, 2)
     # tests/test_physics_mjx.py's reference worlds, then the random hands
-    assert labels == ["full", "short_fingers", "one_block", "empty"]
-    assert expected == ["hold", "fail", "fail", "fail"]
-    assert worlds.num_worlds == 6
+    assert labels == ["full", "short_fingers", "one_block", "empty", "long_pinch"]
+    assert expected == ["hold", "fail", "fail", "fail", "hold"]
+    assert worlds.num_worlds == 7
     np.testing.assert_array_equal(worlds.active[1], hands["short_fingers"].active)
     cap = load_config(overrides={"object.shape": "capsule", "object.size": "large"})
     _, labels, expected = check_worlds(cap, 0)
@@ -84,11 +84,12 @@ def test_check_reference_classes_on_mujoco_c(tmp_path):
     (path,) = tmp_path.glob("cpu-check-mujoco-*.json")
     assert json.loads(path.read_text())["reference"] == r["reference"]
     ref = r["reference"]
-    assert ref["hands"] == ["full", "short_fingers", "one_block", "empty"]
-    assert ref["mujoco_full_episode"] == ref["expected"] == ["hold", "fail", "fail", "fail"]
+    assert ref["hands"] == ["full", "short_fingers", "one_block", "empty", "long_pinch"]
+    assert ref["mujoco_full_episode"] == ref["expected"] == ["hold", "fail", "fail", "fail",
+                                                            "hold"]
     assert ref["as_expected"] and ref["mismatches"] == []
-    assert r["steps"] == 60 and r["full_episode_steps"] == 4000 and r["worlds"] == 5
-    assert len(r["mujoco"]["classes"]) == 5 and r["backends"] == {}
+    assert r["steps"] == 60 and r["full_episode_steps"] == 4000 and r["worlds"] == 6
+    assert len(r["mujoco"]["classes"]) == 6 and r["backends"] == {}
 
 
 @pytest.mark.slow  # an MJX compile (tests/test_bench.py's program): the slower tier

@@ -163,13 +163,13 @@ def _fingertip_heights(cfg, backend, name):
 
 def test_a_cradle_survives_larger_pulls_than_a_pinch():
     """The large sphere: `full` cradles it (its five fingertips below the centre), `long_pinch`
-    pinches it (all five above). Pulled at 5, 10 and 20 x the weight in six directions, the
+    pinches it (all five above). Pulled at 10 and 20 x the weight in six directions, the
     cradle holds more on average over the directions, and more upward and in every sideways
     direction (measured with the default ladder: the cradle holds 20 x up and sideways and 5 x
     down, the pinch 10 x in every direction)."""
     cfg = load_config(overrides={"object.shape": "sphere", "object.size": "large",
                                  "run.backend": "mujoco",
-                                 "grasp_test.pull_levels": [5.0, 10.0, 20.0]})
+                                 "grasp_test.pull_levels": [10.0, 20.0]})
     backend = MujocoC(cfg)
     try:
         cradle = _fingertip_heights(cfg, backend, "full")

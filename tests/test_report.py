@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from conftest import TINY_OVERRIDES
+from reference_runs import SHORT_LADDER, reference_run
 
 from mjx_gripper.config import SHAPES, SIZES, load_config
 from mjx_gripper.fitness import CLASS_NAMES
@@ -23,7 +24,7 @@ from mjx_gripper.tables import read_csv
 BUDGET = {"ga.population_size": 10, "ga.elite_fraction": 0.2, "ga.num_generations": 2,
           "world.num_steps": 400}
 FIGURES = ("fitness_curves.png", "success_breakdown.png", "blocks_by_size.png",
-           "per_angle_success.png")
+           "per_angle_success.png", "pull_survival.png")
 
 
 @pytest.fixture(scope="module")
@@ -66,9 +67,13 @@ def test_report_has_figures_tables_and_thesis_numbers(sweep):
     text = result.report.read_text()
     for number in ("28%", "39%", "33%", "93%", "17%", "3%"):
         assert f"| {number} |" in text, number
-    assert "| cylinder | 0 | no runs | 0% |" in text
+    assert "| cylinder | 0 | no runs | 0% | - | - |" in text
     assert "smaller budget than the thesis" in text
+    assert ("| object | hands | ours | thesis | held, also survive 1 x pull | held, also "
+            "survive 3 x pull |") in text
+    assert "survives k when, in every training sample" in text  # "survive", said precisely
     hands = read_csv(out / "hands.csv")
+    assert {"pull_k", "pull_k_up", "pull_k_-y", "pull_1x", "pull_3x"} <= set(hands[0])
     samples = read_csv(out / "hand_samples.csv")
     assert [h["seed"] for h in hands] == [0, 1] and len(samples) == 2  # sphere: one sample
     for h, s in zip(hands, samples, strict=True):
@@ -250,3 +255,47 @@ def test_script_hands_have_no_controller_section(sweep):
     result, _, _ = sweep
     assert "Evolved controllers" not in result.report.read_text()
     assert all(controller_rows(r.cfg, r.genome) == [] for r in find_runs(result.out_dir))
+
+
+def test_report_pulls_the_hands_held_in_all_samples(tmp_path):
+    """Two reference-hand runs of the medium sphere (2000 steps, MuJoCo C): the hand that
+    holds is pulled in 6 directions x the ladder 1, 3 (12 worlds, one batched call); the one
+    that never lifts is not pulled. report.md's per-object columns, hands.csv, the figure;
+    --no-pull leaves them out."""
+    from mjx_gripper.report import write_report
+
+    reference_run(tmp_path / "sphere-medium" / "seed-0", "medium_sphere", 0, SHORT_LADDER)
+    reference_run(tmp_path / "sphere-medium" / "seed-1", "one_block", 1, SHORT_LADDER)
+    lines = []
+    path = write_report(tmp_path, backend="mujoco", progress=lines.append)
+    assert any("1 held hand(s) x 1 sample(s) x 6 directions x 2 levels = 12 worlds" in line
+               for line in lines)
+    held, never = read_csv(tmp_path / "hands.csv")
+    assert held["category"] == "all" and never["category"] == "none"
+    assert held["pull_1x"] is True and held["pull_k"] >= 1.0
+    assert held["pull_k"] == min(held[f"pull_k_{d}"] for d in ("up", "down", "+x", "-x",
+                                                                "+y", "-y"))
+    assert never["pull_k"] == "" and never["pull_1x"] == ""  # not held: not pulled
+    text = path.read_text()
+    three = "100% (1/1)" if held["pull_3x"] else "0% (0/1)"
+    assert f"| sphere | 2 | 50% (1/2) | 93% | 100% (1/1) | {three} |" in text
+    assert "![pull_survival.png](pull_survival.png)" in text
+    assert is_png(tmp_path / "pull_survival.png")
+    write_report(tmp_path, backend="mujoco", progress=lambda _: None, pull=False)
+    assert not (tmp_path / "pull_survival.png").exists()
+    assert read_csv(tmp_path / "hands.csv")[0]["pull_k"] == ""
+    assert "| sphere | 2 | 50% (1/2) | 93% | - | - |" in (tmp_path / "report.md").read_text()
+
+
+def test_robustness_cells_of_the_grasp_tests():
+    """report.md's robustness table: the pull's share of pulls surviving 1 x and 3 x, the
+    shake's survived share, the others' share held (group rows as robustness CSVs have them)."""
+    from mjx_gripper.report import _robustness_cell
+
+    pull = [{"pulls": 4, "survived_1x": 1.0, "survived_3x": 0.5},
+            {"pulls": 4, "survived_1x": 0.5, "survived_3x": 0.0}]
+    assert _robustness_cell("pull", pull) == "1x 75%, 3x 25% of 8"
+    shake = [{"trials": 4, "survived": 3, "hold": 4}, {"trials": 4, "survived": 1, "hold": 2}]
+    assert _robustness_cell("shake", shake) == "survived 50% of 8"
+    assert _robustness_cell("angles", shake) == "75% of 8"
+    assert _robustness_cell("pull", []) == "-"

@@ -1,6 +1,7 @@
-"""The five robustness scenarios (trials.py, tables.py, scenario_plots.py, scenarios.py):
-tables, figures, noise, seeds, the cylinder's per-size models. Run directories come from the
-real runner.run on a seconds-long budget."""
+"""The robustness scenarios (trials.py, tables.py, scenario_plots.py, scenarios.py): the
+thesis's five and the grasp tests pull and shake: tables, figures, noise, seeds, the cylinder's
+per-size models. Run directories come from the real runner.run on a seconds-long budget, or
+hold a reference hand (reference_runs.py) where a grasp test needs a hand that holds."""
 
 import json
 import subprocess
@@ -8,19 +9,29 @@ import sys
 
 import numpy as np
 import pytest
+from reference_runs import SHORT_LADDER, reference_run
 
 from mjx_gripper import runner
 from mjx_gripper.backends.mujoco_c import MujocoC
 from mjx_gripper.config import SHAPES, load_config
-from mjx_gripper.fitness import classify
+from mjx_gripper.fitness import Outcome, classify
 from mjx_gripper.genome import Genome
+from mjx_gripper.grasp_tests import DIRECTION_NAMES
 from mjx_gripper.objects import palm_gap
 from mjx_gripper.reference import load_reference_hands
 from mjx_gripper.samples import make_samples
 from mjx_gripper.scenarios import Evaluators, run_robustness, run_scenario
 from mjx_gripper.scene import build_sensor_model
-from mjx_gripper.tables import GROUP_FIELDS, read_csv
-from mjx_gripper.trials import SCENARIOS, TrialSet, build_trials, size_factors
+from mjx_gripper.tables import GROUP_FIELDS, TRIAL_FIELDS, read_csv, summary_line, tabulate
+from mjx_gripper.trials import (
+    DEFAULT_GRASP_TRIALS,
+    SCENARIOS,
+    TrialSet,
+    build_trials,
+    scenario_rng,
+    scenario_trials,
+    size_factors,
+)
 from mjx_gripper.worlds import as_worlds
 
 TINY = {"world.num_steps": 400, "ga.population_size": 10, "ga.elite_fraction": 0.2,
@@ -59,18 +70,22 @@ def cfg_for(shape, size="medium", steps=400):
 def test_run_robustness_writes_every_table_and_figure(capsule_run):
     lines = []
     summary = run_robustness(capsule_run, trials=2, num_sizes=4, num_groups=2,
-                             progress=lines.append)
+                             progress=lines.append, grasp_trials=1,
+                             overrides={"grasp_test.pull_levels": [2.0]})
     out = capsule_run / "robustness"
     expected = {  # scenario -> (group labels, trials per group)
         "angles": (["0", "45", "90", "135"], [2, 2, 2, 2]),
         "solids": (["cylinder", "box", "sphere"], [8, 8, 2]),  # sphere: one angle
         "size_increments": (["1", "2"], [8, 8]),  # 2 sizes x 4 angles per group
         "sizes": (["small", "large"], [8, 8]),
+        "pull": (list(DIRECTION_NAMES), [4] * 6),  # 4 angles x 1 trial x 1 level
+        "shake": (["0", "45", "90", "135"], [1, 1, 1, 1]),
     }
     for name in SCENARIOS:
         rows = read_csv(out / f"{name}.csv")
         trials = read_csv(out / f"{name}_trials.csv")
         assert list(rows[0])[:len(GROUP_FIELDS)] == list(GROUP_FIELDS)
+        assert list(trials[0])[:len(TRIAL_FIELDS)] == list(TRIAL_FIELDS)
         if name in expected:
             labels, counts = expected[name]
             assert [str(r["group"]) for r in rows] == labels
@@ -88,7 +103,9 @@ def test_run_robustness_writes_every_table_and_figure(capsule_run):
     assert set(s["scenarios"]) == set(SCENARIOS)
     assert s["scenarios"]["angles"]["overall"] == summary["scenarios"]["angles"]["overall"]
     assert s["shape"] == "capsule" and s["num_steps"] == 400 and s["trials"] == 2
-    assert len(lines) == len(SCENARIOS)
+    assert s["scenarios"]["pull"]["trials"] == 1
+    assert s["scenarios"]["pull"]["grasp_test"]["pull_levels"] == [2.0]
+    assert len(lines) == len(SCENARIOS) and all("\n" not in line for line in lines)
 
 
 def test_sphere_scenarios_use_position_noise_only(sphere_run):
@@ -217,9 +234,156 @@ def test_cli_robustness(capsule_run, capsys):
     from mjx_gripper.cli import main
 
     code = main(["robustness", "--run", str(capsule_run), "--trials", "1",
-                 "--scenarios", "angles", "--backend", "mujoco"])
+                 "--scenarios", "angles", "shake", "--grasp-trials", "2", "--backend",
+                 "mujoco"])
     assert code == 0
     rows = read_csv(capsule_run / "robustness" / "angles.csv")
     assert [r["trials"] for r in rows] == [1, 1, 1, 1]
-    assert "angles" in capsys.readouterr().out
+    shake = read_csv(capsule_run / "robustness" / "shake.csv")
+    assert [r["trials"] for r in shake] == [2, 2, 2, 2]  # --grasp-trials, not --trials
+    out = capsys.readouterr().out
+    assert "angles" in out and "shake" in out
     assert main(["robustness", "--run", str(capsule_run / "nope")]) == 2
+
+
+# ------------------------------------------------------------------- the grasp tests
+
+
+def test_grasp_trials_are_placements_x_directions_x_levels():
+    cfg = cfg_for("capsule")
+    levels = list(cfg.grasp_test.pull_levels)
+    (ts,) = build_trials("pull", cfg, trials=2, seed=4)
+    d, n = len(DIRECTION_NAMES), len(levels)
+    assert ts.num_trials == 4 * 2 * d * n  # 4 training angles x 2 trials x 6 x 8
+    assert list(ts.group_columns) == list(DIRECTION_NAMES)
+    per = d * n
+    np.testing.assert_array_equal(ts.columns["placement"], np.repeat(np.arange(8), per))
+    np.testing.assert_array_equal(ts.columns["k"], np.tile(levels, 8 * d))
+    assert ts.group.tolist() == ts.columns["direction"].tolist()
+    assert ts.group[:per].tolist() == [x for x in DIRECTION_NAMES for _ in levels]
+    np.testing.assert_array_equal(ts.columns["nominal_angle_deg"][::2 * per], [0, 45, 90, 135])
+    # the pull: k x the direction's unit vector; every pull of a placement has its pose
+    k = np.linalg.norm(ts.samples.pull, axis=1)
+    np.testing.assert_allclose(k, ts.columns["k"], rtol=1e-6)
+    np.testing.assert_allclose(ts.samples.pull[1], [0, 0, levels[1]])  # up
+    np.testing.assert_allclose(ts.samples.pull[n], [0, 0, -levels[0]])  # down
+    assert ts.samples.shake is None
+    pose = np.c_[ts.samples.angle, ts.samples.offset].reshape(8, per, 3)
+    assert (pose == pose[:, :1]).all() and len(np.unique(pose[:, 0], axis=0)) == 8
+    # same seed, same trials; the pull's noise is its own stream
+    (again,) = build_trials("pull", cfg, trials=2, seed=4)
+    np.testing.assert_array_equal(again.samples.offset, ts.samples.offset)
+    (other,) = build_trials("pull", cfg, trials=2, seed=5)
+    assert not np.array_equal(other.samples.offset, ts.samples.offset)
+    assert [scenario_rng(0, n).integers(1 << 30) for n in ("angles", "pull", "shake")] == [
+        np.random.default_rng(np.random.SeedSequence([0, i])).integers(1 << 30)
+        for i in (0, 5, 6)]  # appended: the thesis scenarios' streams unchanged
+
+    (sh,) = build_trials("shake", cfg, trials=3, seed=4)
+    assert sh.num_trials == 12 and sh.group.tolist() == [a for a in ("0", "45", "90", "135")
+                                                         for _ in range(3)]
+    np.testing.assert_allclose(sh.samples.shake, cfg.grasp_test.shake_amplitude)
+    assert sh.samples.pull is None and sh.columns["shake_mm"][0] == pytest.approx(20.0)
+    (sphere,) = build_trials("pull", cfg_for("sphere"), trials=2)
+    assert sphere.num_trials == 2 * per  # the sphere: one training angle
+
+
+def test_grasp_trials_have_their_own_smaller_defaults():
+    assert DEFAULT_GRASP_TRIALS == {"pull": 5, "shake": 20}
+    assert scenario_trials("angles", 100) == 100
+    assert scenario_trials("pull", 100) == 5 and scenario_trials("shake", 100) == 20
+    assert scenario_trials("pull", 2) == 2 and scenario_trials("shake", 2) == 2  # capped
+    assert scenario_trials("pull", 2, grasp_trials=7) == 7
+
+
+def synthetic_outcome(held, slip):
+    """An Outcome whose worlds are held at the end (or never lifted), with the given slip."""
+    held = np.asarray(held, bool)
+    n = held.size
+    return Outcome(fitness=np.zeros(n, np.float32), max_height=np.where(held, 0.1, 0.0),
+                   final_height=np.where(held, 0.1, 0.0), touched=np.ones(n, bool),
+                   touch_time=np.zeros(n), lift_time=np.zeros(n),
+                   ground_contact_end=~held, final_distance=np.zeros(n),
+                   unstable=np.zeros(n, bool), max_speed=np.zeros(n),
+                   overflow=np.zeros(n, bool), slip=np.asarray(slip, np.float32))
+
+
+def test_pull_tables_largest_k_held_from_synthetic_outcomes():
+    """No simulation: chosen survivals per (placement, direction, level) give the largest k
+    held with every lower level held, its mean / min / median, and the share per level."""
+    cfg = cfg_for("sphere").with_overrides({"grasp_test.pull_levels": [1.0, 2.0, 5.0]})
+    (ts,) = build_trials("pull", cfg, trials=3)  # 3 placements x 6 directions x 3 levels
+    held = np.ones((3, 6, 3), bool)  # [placement, direction, level]: held at the end
+    held[0, 0] = [True, True, True]  # up: 5, 1, 0 for the three placements
+    held[1, 0] = [True, False, True]  # a gap: the higher level held does not count
+    held[2, 0] = [False, True, True]
+    held[:, 1, 2] = False  # down: 2, 2, 2
+    slip = np.full((3, 6, 3), 0.001)  # m
+    slip[0, 2, 1] = 0.02  # +x, placement 0, 2 x: still held at the end but slipped 2 cm
+    groups, trials = tabulate("pull", ts, synthetic_outcome(held.reshape(-1),
+                                                            slip.reshape(-1)), "mujoco")
+    assert [g["group"] for g in groups] == list(DIRECTION_NAMES)
+    up, down, px = groups[0], groups[1], groups[2]
+    assert (up["pulls"], up["trials"]) == (3, 9)
+    assert (up["largest_k_mean"], up["largest_k_min"], up["largest_k_median"],
+            up["largest_k_max"]) == (2.0, 0.0, 1.0, 5.0)
+    assert (up["survived_1x"], up["survived_2x"], up["survived_5x"]) == pytest.approx(
+        (2 / 3, 1 / 3, 1 / 3))
+    assert (down["largest_k_min"], down["largest_k_max"], down["survived_5x"]) == (2.0, 2.0, 0)
+    assert px["largest_k_min"] == 1.0 and px["survived"] == 8  # one of 9 slipped
+    assert groups[3]["largest_k_min"] == 5.0 and groups[3]["survived_rate"] == 1.0
+    t = trials[3 * 6 * 0 + 2 * 3 + 1]  # placement 0, +x, 2 x
+    assert (t["direction"], t["k"], t["placement"], t["survived"]) == ("+x", 2.0, 0, False)
+    assert t["slip_mm"] == pytest.approx(20.0) and t["outcome"] == "hold"
+    from mjx_gripper.tables import ScenarioResult
+
+    result = ScenarioResult("pull", groups, trials, 1.5)
+    o = result.overall()
+    assert o["pulls"] == 18 and o["largest_k_min"] == 0.0
+    assert o["largest_k_median_up"] == 1.0 and o["largest_k_median_down"] == 2.0
+    line = summary_line(result)
+    assert "\n" not in line and "up 1x" in line and "down 2x" in line and "min 0x" in line
+
+
+def test_shake_tables_add_survived_and_slip_from_synthetic_outcomes():
+    cfg = cfg_for("box")
+    (ts,) = build_trials("shake", cfg, trials=2)  # 4 angles x 2
+    held = np.array([1, 1, 1, 0, 1, 1, 1, 1], bool)
+    slip = np.array([1, 3, 30, 0, 2, 2, 5, 7], np.float32) / 1000  # m
+    groups, trials = tabulate("shake", ts, synthetic_outcome(held, slip), "mujoco")
+    assert [g["group"] for g in groups] == ["0", "45", "90", "135"]
+    assert [g["survived"] for g in groups] == [2, 0, 2, 2]  # 30 mm > 10 mm; one not held
+    assert [g["hold"] for g in groups] == [2, 1, 2, 2]
+    assert groups[0]["slip_median_mm"] == pytest.approx(2.0)
+    assert [t["survived"] for t in trials] == [True, True, False, False] + [True] * 4
+    from mjx_gripper.tables import ScenarioResult
+
+    line = summary_line(ScenarioResult("shake", groups, trials, 0.2))
+    assert "survived  75.0%" in line and "hold  87.5%" in line and "slip median 2.5 mm" in line
+
+
+def test_pull_and_shake_end_to_end_on_a_holding_hand(tmp_path):
+    """MuJoCo C, the medium_sphere reference hand at 2000 steps: one noisy placement pulled in
+    six directions at 1 and 3 x the weight (12 worlds), one shake; tables, figures, summary."""
+    rd = reference_run(tmp_path / "run", overrides=SHORT_LADDER)
+    lines = []
+    summary = run_robustness(rd.path, scenarios=["pull", "shake"], grasp_trials=1,
+                             progress=lines.append)
+    out = rd.robustness_dir
+    pull = read_csv(out / "pull.csv")
+    assert [r["group"] for r in pull] == list(DIRECTION_NAMES)
+    # the hand holds the sphere: it takes 1 x its weight in every direction
+    assert all(r["largest_k_min"] >= 1.0 and r["survived_1x"] == 1.0 for r in pull)
+    trials = read_csv(out / "pull_trials.csv")
+    assert len(trials) == 12 and {t["k"] for t in trials} == {1.0, 3.0}
+    assert all(0 <= t["slip_mm"] < 50 for t in trials)
+    shake = read_csv(out / "shake.csv")
+    assert [r["trials"] for r in shake] == [1] and shake[0]["survived"] == 1
+    for name in ("pull", "shake"):
+        png = (out / f"{name}.png").read_bytes()
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    s = json.loads((out / "summary.json").read_text())
+    assert s["scenarios"]["pull"]["overall"]["largest_k_min"] >= 1.0
+    assert s["scenarios"]["shake"]["overall"]["survived_rate"] == 1.0
+    assert summary["scenarios"]["pull"]["overall"]["pulls"] == 6
+    assert len(lines) == 2 and lines[0].startswith("pull") and "largest k held" in lines[0]
