@@ -81,6 +81,9 @@ test-all: $(VENV)/.installed
 #                                                no ffmpeg; on a CPU about 30 s more)
 #   make render ARGS="--pull=+x --pull-level 10"  another pull; ARGS="--max-frames 4" a
 #                                                short video; ARGS=--no-video pictures only
+#   make print RUN=runs/sphere-medium/seed-0     RUN/print/: an STL per block piece, the palm,
+#                                                the assembled hand (STL + PNG) and parts.csv
+#                                                (needs the print extra: trimesh, manifold3d)
 RUN ?= runs/$(OBJECT)-$(SIZE)/seed-$(SEED)
 TRIALS ?= 100
 SWEEP_OBJECTS ?= sphere capsule
@@ -104,6 +107,9 @@ report: $(VENV)/.installed
 render: $(VENV)/.installed
 	$(VENV)/bin/mjx-gripper render --run $(RUN) $(ARGS)
 
+print: $(VENV)/.installed
+	$(VENV)/bin/mjx-gripper export --run $(RUN)
+
 # make bench: MJX rollout speed per batch size (worlds) on JAX's default device (on an NVIDIA GPU
 # with warp-lang: MuJoCo Warp, then MJX's JAX backend) and the MuJoCo C peer on every core; JSON
 # in benchmarks/results/. On a GPU: make bench BENCH_ARGS="--batches 400,4000,16000,64000"; on a
@@ -115,7 +121,7 @@ BENCH_ARGS ?=
 bench: $(VENV)/.installed
 	$(VENV)/bin/mjx-gripper bench $(BENCH_ARGS)
 
-.PHONY: robustness sweep report render bench
+.PHONY: robustness sweep report render print bench
 
 # ---- the thesis's table side by side (mjx_gripper/reproduce.py; README.md "More commands")
 #   make reproduce            profiles default + thesis (configs/<name>.toml): 4 objects x 3

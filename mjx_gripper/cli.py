@@ -667,6 +667,40 @@ def render_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_export_arguments(p: argparse.ArgumentParser) -> None:
+    from mjx_gripper.io.run_dir import RunDir
+
+    checked_values(p)
+    p.add_argument("--run", required=True, metavar="DIR",
+                   help=f"run directory; the files go to {RunDir('DIR').print_dir}/")
+
+
+@command("export", "the run's best hand as printable parts: an STL per block piece (fin, "
+         "block, servo pocket), the palm with its five mounts, the assembled hand (STL + PNG) "
+         "and parts.csv, in DIR/print/ (needs the print extra: trimesh, manifold3d)",
+         add_export_arguments)
+def export_command(args: argparse.Namespace) -> int:
+    """`mjx-gripper export --run DIR`: printing.export_run."""
+    prog = "mjx-gripper export"
+    run_dir = Path(args.run)
+    problem = _run_dir_problem(run_dir)
+    if problem:
+        return fail(prog, problem)
+    from mjx_gripper.printing import PrintError, export_run, require_libraries
+
+    try:
+        require_libraries()
+    except PrintError as e:
+        return fail(prog, str(e), EXIT_FAULT)
+    try:
+        with quiet_imports():
+            import mjx_gripper.scenarios  # noqa: F401 (jax, mujoco)
+        export_run(run_dir, progress=say)
+    except PrintError as e:
+        return fail(prog, str(e), EXIT_FAULT)
+    return 0
+
+
 def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     from mjx_gripper.bench import add_arguments
 

@@ -379,6 +379,25 @@ class RunConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+@_defaults("print")
+class PrintConfig:
+    """The printable parts (printing.py, `mjx-gripper export`); SI units, the files are in mm."""
+
+    servo_length: float  # the servo body, along the block's length
+    servo_width: float  # across the block's width (the hinge axis)
+    servo_height: float  # along the block's height
+    servo_clearance: float  # per side
+    pin_diameter: float
+    pin_clearance: float  # radial
+    knuckle_radius: float
+    knuckle_width: float  # along the hinge axis
+    hinge_clearance: float  # knuckle to the part it turns in, axial and radial
+    wall: float  # thinnest wall
+    density: float  # kg/m^3
+    circular_segments: int  # a multiple of 4
+
+
+@dataclasses.dataclass(frozen=True)
 class Config:
     world: WorldConfig = WorldConfig()
     object: ObjectConfig = ObjectConfig()
@@ -389,6 +408,7 @@ class Config:
     ga: GAConfig = GAConfig()
     refine: RefineConfig = RefineConfig()
     run: RunConfig = RunConfig()
+    print: PrintConfig = PrintConfig()
 
     def replace(self, **sections: Any) -> Config:
         return dataclasses.replace(self, **sections)
@@ -523,6 +543,7 @@ INT_RANGES = {
     "run.seed": (0, SEED_MAX),
     "run.checkpoint_every": (1, INT32_MAX),
     "run.num_threads": (0, INT32_MAX),
+    "print.circular_segments": (8, 1024),
 }
 INT_LIMIT_REASON = {INT32_MAX: "JAX's integers are 32-bit",
                     SEED_MAX: "jax.random.key keeps 32 bits of a seed"}
@@ -635,6 +656,18 @@ def validate(cfg: Config) -> None:
     _check(0 < rf.learning_rate <= 1,
            f"refine.learning_rate = {rf.learning_rate}: must be in (0, 1]")
     _choice("run.backend", r.backend, BACKEND_CHOICES)
+    pr = cfg.print
+    for name in ("servo_length", "servo_width", "servo_height", "pin_diameter",
+                 "knuckle_radius", "knuckle_width", "wall", "density"):
+        _positive(f"print.{name}", getattr(pr, name))
+    for name in ("servo_clearance", "pin_clearance", "hinge_clearance"):
+        _non_negative(f"print.{name}", getattr(pr, name), "m")
+    _check(pr.circular_segments % 4 == 0, f"print.circular_segments = {pr.circular_segments}: "
+           "must be a multiple of 4 (a cylinder's extent is then exact)")
+    hole = pr.pin_diameter / 2 + pr.pin_clearance
+    _check(pr.knuckle_radius >= hole + pr.wall,
+           f"print.knuckle_radius = {pr.knuckle_radius}: must be >= the pin hole's radius + wall "
+           f"({hole + pr.wall:.6g} m), or the knuckle's wall around the pin is too thin")
     _check("\0" not in r.out_dir,
            f"run.out_dir = {show(r.out_dir)}: a folder name cannot hold a NUL character")
 

@@ -285,6 +285,10 @@ VALID = {  # a strategy of valid values per field; the cross-field rules are ass
     "ga.mutation_scale": non_negative,
     "run.backend": st.sampled_from(BACKEND_CHOICES),
     "run.out_dir": folder_names,
+    **{f"print.{k}": positive for k in DEFAULTS["print"]},
+    **{f"print.{k}": non_negative for k in ("servo_clearance", "pin_clearance",
+                                             "hinge_clearance")},
+    "print.circular_segments": st.integers(2, 256).map(lambda k: 4 * k),
     **{f"{s}.{k}": st.booleans() for s, t in DEFAULTS.items() for k, v in t.items()
        if isinstance(v, bool)},
 }

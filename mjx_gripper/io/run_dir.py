@@ -12,6 +12,12 @@
       plots/hand.mp4       video of its grasp from lift-off through a pull test (the same;
                            hand.gif where no H.264 encoder is installed)
       best_hand.xml        standalone MJCF of the best hand (io/mjcf_export.py)
+      print/               the best hand's printable parts (`mjx-gripper export`, printing.py):
+        block_<s>_<d>.stl      one block piece per active block (fin, body, servo end), mm
+        palm.stl               the palm with its five hinge mounts, mm
+        assembly.stl           the whole hand in its open pose, mm
+        assembly.png           a picture of the assembly
+        parts.csv              one row per part (printing.PART_FIELDS)
       checkpoint/          state.npz + state.json (io/checkpoint.py)
       .writer              the PID of the process writing the directory now (RunDir.lock)
       robustness/          the robustness scenarios (`mjx-gripper robustness`, scenarios.py):
@@ -57,6 +63,7 @@ ADDED_FIELDS = ("num_overflow",)  # absent from older runs' metrics.csv: read as
 # Settings a resumed run may change: they do not alter the evolution's numbers.
 RESUMABLE_KEYS = ("ga.num_generations", "run.checkpoint_every", "run.num_threads",
                   "run.out_dir", "run.backend", "run.reuse_fitness")
+RESUMABLE_SECTIONS = ("print",)  # the printed parts' dimensions do not change the evolution
 VERSIONED_PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy", "warp-lang")
 BEST_GENOME_FILE = "best_genome.json"  # also what marks a folder as a run directory
 BEST_PREFIX = "gen_"  # best/gen_XXXX.json
@@ -90,7 +97,8 @@ def resume_mismatches(stored: Config, cfg: Config) -> list[str]:
         f"{section}.{key}"
         for section in a
         for key in a[section]
-        if f"{section}.{key}" not in RESUMABLE_KEYS and a[section][key] != b[section][key]
+        if section not in RESUMABLE_SECTIONS and f"{section}.{key}" not in RESUMABLE_KEYS
+        and a[section][key] != b[section][key]
     ]
 
 
@@ -188,6 +196,15 @@ class RunDir:
     robustness_dir = property(lambda self: self.path / "robustness")
     writer_path = property(lambda self: self.path / ".writer")  # PID of the lock's holder
     robustness_summary_path = property(lambda self: self.robustness_dir / "summary.json")
+    print_dir = property(lambda self: self.path / "print")
+    print_palm_path = property(lambda self: self.print_dir / "palm.stl")
+    print_assembly_path = property(lambda self: self.print_dir / "assembly.stl")
+    print_picture_path = property(lambda self: self.print_dir / "assembly.png")
+    print_parts_path = property(lambda self: self.print_dir / "parts.csv")
+
+    def print_block_path(self, slot: int, depth: int) -> Path:
+        """print/block_<slot>_<depth>.stl: one block piece."""
+        return self.print_dir / f"block_{slot}_{depth}.stl"
 
     def best_path(self, generation: int) -> Path:
         """best/gen_XXXX.json for one generation."""
@@ -258,7 +275,8 @@ class RunDir:
         for path in (self.config_path, self.meta_path, self.metrics_path, self.best_genome_path,
                      self.population_path, self.hand_xml_path):
             path.unlink(missing_ok=True)
-        for path in (self.best_dir, self.plots_dir, self.checkpoint_dir, self.robustness_dir):
+        for path in (self.best_dir, self.plots_dir, self.checkpoint_dir, self.robustness_dir,
+                     self.print_dir):
             shutil.rmtree(path, ignore_errors=True)
         self.path.mkdir(parents=True, exist_ok=True)
         atomic.remove_stale_temps(self.path)
