@@ -1,6 +1,6 @@
 """The grasp tests after the lift (grasp_tests.py): the pull's and the shake's inputs, the
 largest force held, the test phase leaving the thesis episode untouched, the pull term of the
-fitness, and the physics check of the issue: a hand that cradles the large sphere (the `full`
+fitness (slower tier), and the physics check of the issue: a hand that cradles the large sphere (the `full`
 reference hand, every fingertip below the sphere's centre) survives larger pulls than one that
 pinches it (`long_pinch`, every fingertip above). MuJoCo C; the JAX backends' agreement is in
 tests/test_grasp_tests_jax.py (slower tier)."""
@@ -123,6 +123,7 @@ def test_the_test_phase_leaves_the_thesis_episode_alone_and_the_next_call_clean(
         np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.slow  # two evaluations with pulls (3 s): the slower tier
 def test_pull_term_scales_a_sample_by_the_share_of_pulls_survived(short):
     cfg, backend = short
     w = reference_worlds(cfg, ["medium_sphere", "short_fingers", "one_block"], n_random=2)
