@@ -53,14 +53,16 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def run_config(profile: str, method: str, shape: str, size: str, seed: int, population: int,
-               generations: int):
+               generations: int, methods: dict | None = None):
+    """The config of one run: `methods[method]`'s overrides (default METHODS) on the budget."""
     from mjx_gripper.config import load_config
 
     path = PROFILES[profile]
     overrides = {"object.shape": shape, "object.size": size, "run.seed": seed,
                  "ga.population_size": population, "ga.elite_fraction": 0.1,
                  "ga.num_generations": generations, "run.backend": "mujoco",
-                 "run.num_threads": 1, "run.reuse_fitness": False, **METHODS[method]}
+                 "run.num_threads": 1, "run.reuse_fitness": False,
+                 **(METHODS if methods is None else methods)[method]}
     return load_config(ROOT / path if path else None, overrides=overrides)
 
 
@@ -69,14 +71,14 @@ def run_dir(out: Path, profile: str, method: str, shape: str, size: str, seed: i
 
 
 def _one(args) -> tuple[str, float]:
-    out, profile, method, shape, size, seed, population, generations = args
+    out, profile, method, shape, size, seed, population, generations, methods = args
     os.environ.setdefault("JAX_PLATFORMS", "cpu")
     from mjx_gripper import runner
     from mjx_gripper.io import checkpoint
     from mjx_gripper.jax_setup import enable_compilation_cache
 
     enable_compilation_cache()  # the GA operators compile once per method, not once a run
-    cfg = run_config(profile, method, shape, size, seed, population, generations)
+    cfg = run_config(profile, method, shape, size, seed, population, generations, methods)
     path = run_dir(Path(out), profile, method, shape, size, seed)
     info = checkpoint.read_info(path / "checkpoint") if path.exists() else None
     name = f"{profile}/{method}/{shape}-{size}/seed-{seed}"
@@ -87,17 +89,23 @@ def _one(args) -> tuple[str, float]:
     return name, time.time() - t
 
 
-def cmd_run(a) -> int:
-    jobs = [(str(a.out), p, m, s, a.size, k, a.population, a.generations)
-            for p in a.profiles for m in a.methods for s in a.shapes for k in a.seeds]
-    # the slowest first (four samples), so the pool ends together; profiles in the order given
-    jobs.sort(key=lambda j: (j[3] == "sphere", a.profiles.index(j[1])))
+def run_jobs(jobs: list[tuple], n_jobs: int) -> None:
+    """Evolves every (out, profile, method, shape, size, seed, population, generations,
+    methods) job in `n_jobs` processes, a line per finished run."""
     t0 = time.time()
     ctx = multiprocessing.get_context("spawn")  # JAX does not survive a fork
-    with cf.ProcessPoolExecutor(a.jobs, mp_context=ctx) as pool:
+    with cf.ProcessPoolExecutor(n_jobs, mp_context=ctx) as pool:
         for i, (name, seconds) in enumerate(pool.map(_one, jobs), 1):
             print(f"[{i}/{len(jobs)}] {name}: {seconds:.0f} s  ({time.time() - t0:.0f} s in all)",
                   flush=True)
+
+
+def cmd_run(a) -> int:
+    jobs = [(str(a.out), p, m, s, a.size, k, a.population, a.generations, METHODS)
+            for p in a.profiles for m in a.methods for s in a.shapes for k in a.seeds]
+    # the slowest first (four samples), so the pool ends together; profiles in the order given
+    jobs.sort(key=lambda j: (j[3] == "sphere", a.profiles.index(j[1])))
+    run_jobs(jobs, a.jobs)
     return 0
 
 

@@ -36,14 +36,14 @@ eq. 3 fitness. JSON and a markdown table.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
-import csv
 import json
-import multiprocessing
 import os
 import sys
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the controller study's run machinery
+import controller_study as cs  # noqa: E402
 
 # Derived in benchmarks/NOTES.md section 25 from `classes` (cpu-lifted-bonus-study-classes-*):
 # the thesis's credits (hold 1, drop 0.5, fail 0) asked of the fitness, with eq. 3's median
@@ -55,56 +55,20 @@ METHODS = {
     "thesis": {"fitness.lifted_bonus": 0.0},
     "lifted-bonus": {"fitness.lifted_bonus": BONUS},
 }
-PROFILES = {"default": None, "thesis": "configs/thesis.toml"}
 SHAPES = ["capsule", "cylinder", "box", "sphere"]
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def run_config(profile: str, method: str, shape: str, size: str, seed: int, population: int,
                generations: int):
-    from mjx_gripper.config import load_config
-
-    path = PROFILES[profile]
-    overrides = {"object.shape": shape, "object.size": size, "run.seed": seed,
-                 "ga.population_size": population, "ga.elite_fraction": 0.1,
-                 "ga.num_generations": generations, "run.backend": "mujoco",
-                 "run.num_threads": 1, "run.reuse_fitness": False, **METHODS[method]}
-    return load_config(ROOT / path if path else None, overrides=overrides)
-
-
-def run_dir(out: Path, profile: str, method: str, shape: str, size: str, seed: int) -> Path:
-    return out / profile / method / f"{shape}-{size}" / f"seed-{seed}"
-
-
-def _one(args) -> tuple[str, float]:
-    out, profile, method, shape, size, seed, population, generations = args
-    os.environ.setdefault("JAX_PLATFORMS", "cpu")
-    from mjx_gripper import runner
-    from mjx_gripper.io import checkpoint
-    from mjx_gripper.jax_setup import enable_compilation_cache
-
-    enable_compilation_cache()  # the GA operators compile once, not once a run
-    cfg = run_config(profile, method, shape, size, seed, population, generations)
-    path = run_dir(Path(out), profile, method, shape, size, seed)
-    info = checkpoint.read_info(path / "checkpoint") if path.exists() else None
-    name = f"{profile}/{method}/{shape}-{size}/seed-{seed}"
-    if info is not None and info["generation"] >= generations - 1:
-        return name, 0.0
-    t = time.time()
-    runner.run(cfg, path, resume=info is not None, progress=lambda line: None)
-    return name, time.time() - t
+    """The config of one run (the controller study's budget and rules, this study's methods)."""
+    return cs.run_config(profile, method, shape, size, seed, population, generations, METHODS)
 
 
 def cmd_run(a) -> int:
-    jobs = [(str(a.out), a.profile, m, s, a.size, k, a.population, a.generations)
+    jobs = [(str(a.out), a.profile, m, s, a.size, k, a.population, a.generations, METHODS)
             for m in a.methods for s in a.shapes for k in a.seeds]
     jobs.sort(key=lambda j: j[3] == "sphere")  # the slowest first (four samples)
-    t0 = time.time()
-    ctx = multiprocessing.get_context("spawn")  # JAX does not survive a fork
-    with cf.ProcessPoolExecutor(a.jobs, mp_context=ctx) as pool:
-        for i, (name, seconds) in enumerate(pool.map(_one, jobs), 1):
-            print(f"[{i}/{len(jobs)}] {name}: {seconds:.0f} s  ({time.time() - t0:.0f} s in all)",
-                  flush=True)
+    cs.run_jobs(jobs, a.jobs)
     return 0
 
 
@@ -192,11 +156,6 @@ def cmd_classes(a) -> int:
 
 # ------------------------------------------------------------------ summary
 
-def _read_metrics(path: Path) -> list[dict]:
-    with open(path / "metrics.csv") as f:
-        return list(csv.DictReader(f))
-
-
 def cmd_summarise(a) -> int:
     os.environ.setdefault("JAX_PLATFORMS", "cpu")
     import numpy as np
@@ -217,7 +176,7 @@ def cmd_summarise(a) -> int:
         profile, method, group = rd.parts[-4], rd.parts[-3], rd.parts[-2]
         cfg = load_config(cfg_path)
         bonus = cfg.fitness.lifted_bonus
-        metrics = _read_metrics(rd)
+        metrics = cs._read_metrics(rd)
         if len(metrics) < cfg.ga.num_generations:
             print(f"{rd}: unfinished ({len(metrics)} of {cfg.ga.num_generations} generations), "
                   "left out", flush=True)
@@ -320,7 +279,7 @@ def main(argv=None) -> int:
     c.add_argument("--json", type=Path)
     r = sub.add_parser("run")
     r.add_argument("--out", type=Path, required=True)
-    r.add_argument("--profile", default="default", choices=list(PROFILES))
+    r.add_argument("--profile", default="default", choices=list(cs.PROFILES))
     r.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
     r.add_argument("--shapes", nargs="+", default=SHAPES)
     r.add_argument("--size", default="medium")
