@@ -1,9 +1,9 @@
 """The grasp tests after the lift (grasp_tests.py): the pull's and the shake's inputs, the
 largest force held, the test phase leaving the thesis episode untouched, the pull term of the
-fitness (slower tier), and the physics check of the issue: a hand that cradles the large sphere (the `full`
-reference hand, every fingertip below the sphere's centre) survives larger pulls than one that
-pinches it (`long_pinch`, every fingertip above). MuJoCo C; the JAX backends' agreement is in
-tests/test_grasp_tests_jax.py (slower tier)."""
+fitness (slower tier), and the physics check of the issue: a hand that cradles the large
+sphere (the `full` reference hand, every fingertip below the sphere's centre) survives larger
+pulls than one that pinches it (`long_pinch`, every fingertip above). MuJoCo C; the JAX
+backends' agreement is in tests/test_grasp_tests_jax.py (slower tier)."""
 
 from __future__ import annotations
 
