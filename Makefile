@@ -74,6 +74,7 @@ test-all: $(VENV)/.installed
 #   make sweep                                   small grid: medium sphere + capsule x 2 seeds
 #   make sweep SWEEP_OBJECTS="capsule cylinder box sphere" SWEEP_SIZES="small medium large" \
 #        SEEDS=10 SWEEP_ARGS=--thesis                        the thesis's 120 hands, on a GPU
+#   make sweep ENGINE=ray                        the same grid as Ray tasks (local Ray instance)
 #   make report SWEEP=runs/sweep                 judge a sweep's hands: figures + report.md
 #   make render RUN=runs/sphere-medium/seed-0    RUN/plots/hand.png (+ hand_filmstrip.png) and
 #                                                hand.mp4, the grasp from lift-off through a
@@ -93,13 +94,17 @@ SWEEP ?= runs/sweep
 SWEEP_ARGS ?=
 # evolve the sweep in WORKERS processes, one per GPU of a multi-GPU machine
 WORKERS ?= 1
+# ENGINE=ray: one Ray task per group of runs (pip install -e '.[ray]'), on a local Ray instance,
+# or on a running cluster with SWEEP_ARGS="--address auto" (README "Sweeps on a cluster (Ray)")
+ENGINE ?= local
 
 robustness: $(VENV)/.installed
 	$(VENV)/bin/mjx-gripper robustness --run $(RUN) --trials $(TRIALS) $(ARGS)
 
 sweep: $(VENV)/.installed
 	$(VENV)/bin/mjx-gripper sweep --objects $(SWEEP_OBJECTS) --sizes $(SWEEP_SIZES) \
-		--seeds $(SEEDS) --backend $(BACKEND) --out $(SWEEP) --workers $(WORKERS) $(SWEEP_ARGS)
+		--seeds $(SEEDS) --backend $(BACKEND) --out $(SWEEP) --engine $(ENGINE) \
+		$(if $(filter ray,$(ENGINE)),,--workers $(WORKERS)) $(SWEEP_ARGS)
 
 report: $(VENV)/.installed
 	$(VENV)/bin/mjx-gripper report --sweep $(SWEEP)

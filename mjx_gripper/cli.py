@@ -395,6 +395,7 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
         DEFAULT_OBJECTS,
         DEFAULT_OUT,
         DEFAULT_SEEDS,
+        ENGINES,
         MAX_WORKERS,
     )
 
@@ -427,6 +428,22 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
                    help="evolve in N processes, one per visible NVIDIA GPU "
                         "(CUDA_VISIBLE_DEVICES), the runs balanced by worlds (default 1: this "
                         "process); more workers than GPUs share them and run slower")
+    p.add_argument("--engine", choices=ENGINES, default="local",
+                   help="local: this host's processes (--workers); ray: one Ray task per group "
+                        "of runs, on a local Ray instance or a cluster (--address), retried from "
+                        "its checkpoints when a worker dies (needs pip install -e '.[ray]')")
+    p.add_argument("--address", metavar="ADDR",
+                   help="ray: the cluster to join ('auto', HOST:6379); default RAY_ADDRESS if "
+                        "set, else a new local Ray instance")
+    p.add_argument("--gpus-per-task", type=float, metavar="G",
+                   help="ray: GPUs per task (default 1 when the backend may use a GPU and the "
+                        "cluster has one, else 0: CPU tasks)")
+    p.add_argument("--cpus-per-task", type=int_in(1, MAX_WORKERS), metavar="N",
+                   help="ray: CPUs per CPU task, and MuJoCo C's threads unless run.num_threads "
+                        "is set (default run.num_threads, else 1)")
+    p.add_argument("--max-retries", type=int_in(0, 100), default=3, metavar="N",
+                   help="ray: new attempts of a task whose worker died (default 3); each "
+                        "resumes its runs from their checkpoints")
     p.add_argument("--no-report", dest="report", action="store_false",
                    help="evolve only; write the report later with `mjx-gripper report --sweep "
                         "DIR`")
@@ -449,6 +466,14 @@ def sweep_command(args: argparse.Namespace) -> int:
         seeds = seed_list(args.seeds)
         if args.workers < 1:
             raise UsageError(f"--workers {args.workers}: must be >= 1")
+        if args.engine == "ray" and args.workers > 1:
+            raise UsageError(f"--workers {args.workers} is for --engine local; Ray runs one "
+                             "task per group of runs (--gpus-per-task, --cpus-per-task)")
+        if args.engine != "ray" and (args.address or args.gpus_per_task is not None
+                                     or args.cpus_per_task is not None):
+            raise UsageError("--address, --gpus-per-task and --cpus-per-task need --engine ray")
+        if args.gpus_per_task is not None and not 0 <= args.gpus_per_task <= 64:
+            raise UsageError(f"--gpus-per-task {args.gpus_per_task:g}: must be in 0..64")
         sweep_configs(args.objects, args.sizes, seeds, overrides, Path(args.out), args.backend,
                       args.config)  # validates every run's config before jax loads
     except (ConfigError, UsageError, ValueError) as e:
@@ -458,10 +483,18 @@ def sweep_command(args: argparse.Namespace) -> int:
 
         from mjx_gripper.io.run_dir import RunDirError
         from mjx_gripper.sweep import SweepError, run_sweep
+    ray_options = None
     try:
+        if args.engine == "ray":
+            from mjx_gripper.sweep_ray import RayOptions, import_ray
+
+            import_ray()  # one line with the install command when Ray is missing
+            ray_options = RayOptions(args.address, args.gpus_per_task, args.cpus_per_task,
+                                     args.max_retries)
         result = run_sweep(args.objects, args.sizes, seeds, overrides, args.out, args.backend,
                            args.config, robustness_trials=args.robustness, progress=say,
-                           workers=args.workers, report=args.report)
+                           workers=args.workers, report=args.report, engine=args.engine,
+                           ray_options=ray_options)
     except (SweepError, RunDirError) as e:
         return fail(prog, str(e))
     except KeyboardInterrupt:

@@ -20,6 +20,10 @@ balances them by worlds (hands x samples), cutting a large group into pieces of 
 runs. On MuJoCo C a run's result does not depend on which runs it is batched with
 (tests/test_evolve_batch.py), so the sweep's runs are the same whatever N is; under MJX and
 Warp a world's last bits depend on its batch (benchmarks/NOTES.md section 17).
+
+`run_sweep(engine='ray')` hands each group to Ray instead (sweep_ray.py): one task per group,
+on a local Ray instance or a cluster of GPU nodes, retried from its runs' checkpoints when its
+worker dies.
 """
 
 from __future__ import annotations
@@ -53,6 +57,7 @@ DEFAULT_OUT = "runs/sweep"
 DEFAULT_BUDGET = {"ga.population_size": 20, "ga.num_generations": 5, "world.num_steps": 2000}
 THESIS_BUDGET: dict[str, Any] = {}  # configs/default.toml is the thesis's budget
 THESIS_GRID = {"objects": SHAPES, "sizes": SIZES, "seeds": 10}
+ENGINES = ("local", "ray")  # run_sweep(engine=...): this host's processes, or Ray tasks
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,6 +75,8 @@ class SweepResult:
     out_dir: Path
     runs: list[SweepRun]
     report: Path | None  # report.md, None if report=False
+    retries: dict[str, int] = dataclasses.field(default_factory=dict)  # engine 'ray': retried
+    # attempts per group of runs (a task whose worker died), groups without retries left out
 
 
 class SweepError(RuntimeError):
@@ -237,7 +244,8 @@ def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = D
               overrides: dict[str, Any] | None = None, out_dir: str | Path = DEFAULT_OUT,
               backend: str | None = None, config: str | Path | None = None,
               robustness_trials: int = 0, report: bool = True,
-              progress: Callable[[str], None] = print, workers: int = 1) -> SweepResult:
+              progress: Callable[[str], None] = print, workers: int = 1,
+              engine: str = "local", ray_options: Any = None) -> SweepResult:
     """Evolves every (object, size, seed) into out_dir, then writes the report.
 
     Args:
@@ -252,6 +260,9 @@ def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = D
       progress: called with progress lines (evolution lines are prefixed with the run).
       workers: evolve in this many processes (run_workers), one per visible GPU; 1 = here.
         Robustness and the report run here afterwards.
+      engine: 'local' (this process, or `workers` processes of this host) or 'ray' (one Ray
+        task per group of runs, on a local instance or a cluster: sweep_ray.run_ray, with
+        `ray_options`, a sweep_ray.RayOptions; workers must be 1).
     """
     from .report import write_report
     from .scenarios import Evaluators, run_robustness
@@ -262,18 +273,29 @@ def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = D
             raise ValueError(f"{name} = {list(values)}: expected some of {', '.join(allowed)}")
     if workers < 1:
         raise ValueError(f"workers = {workers}: must be >= 1")
+    if engine not in ENGINES:
+        raise ValueError(f"engine = {engine!r}: expected one of {', '.join(ENGINES)}")
+    if engine == "ray" and workers > 1:
+        raise ValueError(f"workers = {workers}: the ray engine runs one task per group of "
+                         "runs (leave workers at 1)")
     out_dir = Path(out_dir)
     seeds = seed_list(seeds)
     overrides = DEFAULT_BUDGET if overrides is None else overrides
     cfgs = sweep_configs(objects, sizes, seeds, overrides, out_dir, backend, config)
     # a run dir holding other settings stops the sweep here, before any work
     statuses = [run_status(default_run_dir(c), c) for c in cfgs]
-    if workers > 1:
+    retries: dict[str, int] = {}
+    if engine == "ray":
+        from .sweep_ray import run_ray
+
+        done, retries = run_ray(cfgs, statuses, overrides, out_dir, backend, config, progress,
+                                ray_options)
+    elif workers > 1:
         done = run_workers(cfgs, statuses, overrides, out_dir, backend, config, workers,
                            progress)
     evaluators = Evaluators(backend)
     try:
-        if workers == 1:
+        if engine == "local" and workers == 1:
             done = evolve_groups(cfgs, evaluators, progress)
         if robustness_trials > 0:
             for r in done:
@@ -284,7 +306,7 @@ def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = D
         path = write_report(out_dir, evaluators=evaluators, progress=progress) if report else None
     finally:
         evaluators.close()
-    return SweepResult(out_dir, done, path)
+    return SweepResult(out_dir, done, path, retries)
 
 
 def run_workers(cfgs: Sequence[Config], statuses: Sequence[str], overrides: dict[str, Any],
@@ -300,8 +322,6 @@ def run_workers(cfgs: Sequence[Config], statuses: Sequence[str], overrides: dict
     """
     status = {id(c): st for c, st in zip(cfgs, statuses, strict=True)}
     todo = [c for c in cfgs if status[id(c)] != "finished"]
-    done = [SweepRun(c.object.shape, c.object.size, c.run.seed, default_run_dir(c), "skipped",
-                     None) for c in cfgs if status[id(c)] == "finished"]
     plans = partition(todo, workers) if todo else []
     gpus = [] if cfgs[0].run.backend in CPU_ONLY else visible_gpus()
     if plans and not gpus:
@@ -357,14 +377,23 @@ def run_workers(cfgs: Sequence[Config], statuses: Sequence[str], overrides: dict
         raise SweepError(f"worker {i} of {len(procs)} exited with status {codes[i]} "
                          f"({plan_dir / f'worker-{i}.json'}); its last lines:\n"
                          + "\n".join(tails[i]) + "\nthe same command resumes the sweep")
-    for c in todo:
+    return finished_runs(cfgs, status)
+
+
+def finished_runs(cfgs: Sequence[Config], status: dict[int, str]) -> list[SweepRun]:
+    """The SweepRun of every run of `cfgs` once another process evolved them, in the grid's
+    order (`status`: run_status before the sweep, by id of the config)."""
+    done = []
+    for c in cfgs:
         rd = default_run_dir(c)
+        if status[id(c)] == "finished":
+            done.append(SweepRun(c.object.shape, c.object.size, c.run.seed, rd, "skipped", None))
+            continue
         best = RunDir(rd).read_best_genome()
         done.append(SweepRun(c.object.shape, c.object.size, c.run.seed, rd,
                              "resumed" if status[id(c)] == "partial" else "new",
                              float(best["fitness"])))
-    order = {(c.object.shape, c.object.size, c.run.seed): k for k, c in enumerate(cfgs)}
-    return sorted(done, key=lambda r: order[(r.shape, r.size, r.seed)])
+    return done
 
 
 def gpu_sharing_note(workers: int, gpus: int) -> str:

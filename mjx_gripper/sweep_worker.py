@@ -2,7 +2,8 @@
 --workers N`): `python -m mjx_gripper.sweep_worker PLAN.json` evolves the runs the plan lists
 (each a dict of config overrides on the plan's base config) with `sweep.evolve_groups`, printing
 the same progress lines as a sweep in one process. The parent picks this process's GPU
-(CUDA_VISIBLE_DEVICES) and writes the report afterwards.
+(CUDA_VISIBLE_DEVICES) and writes the report afterwards. A Ray task (`sweep_ray.py`) runs the
+same `run_plan` on its group.
 """
 
 from __future__ import annotations
@@ -11,16 +12,16 @@ import contextlib
 import io
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from .config import load_config
 
 
-def main(argv: list[str]) -> int:
-    if len(argv) != 1:
-        print("usage: python -m mjx_gripper.sweep_worker PLAN.json", file=sys.stderr)
-        return 2
-    plan = json.loads(Path(argv[0]).read_text())
+def run_plan(plan: dict[str, Any], progress: Callable[[str], None]) -> None:
+    """Evolves a plan's runs ({"config": PATH or None, "runs": [overrides, ...]}), resuming
+    partial runs from their checkpoints and skipping finished ones (sweep.evolve_groups)."""
     cfgs = [load_config(plan["config"], run) for run in plan["runs"]]
     with contextlib.redirect_stdout(io.StringIO()):  # cli.quiet_imports: mjx's warp notice
         import mujoco.mjx  # noqa: F401
@@ -30,11 +31,20 @@ def main(argv: list[str]) -> int:
 
     evaluators = Evaluators(cfgs[0].run.backend)
     try:
-        evolve_groups(cfgs, evaluators, lambda line: print(line, flush=True))
-    except KeyboardInterrupt:
-        return 130
+        evolve_groups(cfgs, evaluators, progress)
     finally:
         evaluators.close()
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) != 1:
+        print("usage: python -m mjx_gripper.sweep_worker PLAN.json", file=sys.stderr)
+        return 2
+    plan = json.loads(Path(argv[0]).read_text())
+    try:
+        run_plan(plan, lambda line: print(line, flush=True))
+    except KeyboardInterrupt:
+        return 130
     return 0
 
 
