@@ -339,6 +339,7 @@ def patched(root):
     """Every command stops at the end of its validation; the working folder is a scratch one."""
     import mjx_gripper.bench
     import mjx_gripper.evaluation
+    import mjx_gripper.printing
     import mjx_gripper.render
     import mjx_gripper.reproduce
     import mjx_gripper.scenarios
@@ -352,6 +353,7 @@ def patched(root):
         for module, name in ((mjx_gripper.evaluation, "Evaluator"),
                              (mjx_gripper.scenarios, "run_robustness"),
                              (mjx_gripper.render, "render_run"),
+                             (mjx_gripper.printing, "export_run"),
                              (mjx_gripper.sweep, "run_sweep"),
                              (mjx_gripper.reproduce, "run_reproduce"),
                              (mjx_gripper.bench, "run_options")):
@@ -448,18 +450,27 @@ def options(root: Path) -> dict[str, dict[str, st.SearchStrategy | None]]:
                    "--steps": int_text, "--config": configs, "--set": set_items, "--out": outs,
                    "--run-dir": outs, "--resume": FLAG},
         "robustness": {"--run": runs, "--trials": int_text, "--backend": backends,
-                       "--seed": int_text, "--scenarios": some(SCENARIOS), "--steps": int_text},
+                       "--seed": int_text, "--scenarios": some(SCENARIOS), "--steps": int_text,
+                       "--grasp-trials": mostly(st.sampled_from(["1", "5", "20"]), int_text)},
         "sweep": {"--objects": some(SHAPES), "--sizes": some(SIZES),
                   "--seeds": st.sampled_from(["1", "2", "0", "-1", "1001", "10" * 10])
                   | int_text.filter(lambda t: not t.strip().isdigit() or len(t) > 6),
                   "--generations": int_text, "--population": int_text, "--steps": int_text,
                   "--thesis": FLAG, "--set": set_items, "--config": configs,
                   "--backend": backends, "--robustness": int_text, "--out": outs,
-                  "--workers": int_text, "--no-report": FLAG},
+                  "--workers": int_text, "--no-report": FLAG,
+                  "--engine": choice_of(["local", "ray"]),
+                  "--address": st.sampled_from(["auto", "127.0.0.1:1"]),
+                  "--gpus-per-task": float_text, "--cpus-per-task": int_text,
+                  "--max-retries": int_text},
         # report_command prints a missing --sweep as it is, so no line break in one here
         "report": {"--sweep": paths(root, "sweep", "missing", "good.toml").map(printable),
                    "--backend": backends},
-        "render": {"--run": runs, "--out": outs, "--angle": float_text, "--no-filmstrip": FLAG},
+        "render": {"--run": runs, "--out": outs, "--angle": float_text, "--no-filmstrip": FLAG,
+                   "--no-picture": FLAG, "--no-video": FLAG, "--video-out": outs,
+                   "--pull": choice_of(["down", "+x", "none", "sideways"]),
+                   "--pull-level": float_text, "--fps": float_text, "--max-frames": int_text},
+        "export": {"--run": runs},
         "bench": {"--check": FLAG, "--evolve": st.sampled_from(["1:1", "2:3", "0:1", "1", "a:b",
                                                                 "1:2:3", "-1:2"]) | junk_text,
                   "--object": shapes, "--size": sizes,
@@ -480,7 +491,7 @@ def options(root: Path) -> dict[str, dict[str, st.SearchStrategy | None]]:
     }
 
 
-REQUIRED = {"robustness": "--run", "render": "--run", "report": "--sweep"}
+REQUIRED = {"robustness": "--run", "render": "--run", "report": "--sweep", "export": "--run"}
 SMALL_GRID = {"sweep": ["--objects", "sphere", "--sizes", "small", "--seeds", "1"],
               "reproduce": ["--objects", "sphere", "--sizes", "small", "--seeds", "1"]}
 
