@@ -100,13 +100,14 @@ def test_bench_check_writes_agreement_and_reference_classes(tmp_path, capsys):
     (path,) = tmp_path.glob("cpu-check-mjx-*.json")
     r = json.loads(path.read_text())
     assert r["object"] == {"shape": "sphere", "size": "large"}
-    assert r["steps"] == 60 and r["full_episode_steps"] == 4000 and r["worlds"] == 5
+    assert r["steps"] == 60 and r["full_episode_steps"] == 4000 and r["worlds"] == 6
     ref = r["reference"]
     # MuJoCo C on the reference hands, at the full episode, gives the expected outcomes
-    assert ref["hands"] == ["full", "short_fingers", "one_block", "empty"]
-    assert ref["mujoco_full_episode"] == ref["expected"] == ["hold", "fail", "fail", "fail"]
+    assert ref["hands"] == ["full", "short_fingers", "one_block", "empty", "long_pinch"]
+    assert ref["mujoco_full_episode"] == ref["expected"] == ["hold", "fail", "fail", "fail",
+                                                            "hold"]
     assert ref["as_expected"] and ref["mismatches"] == []
-    assert len(r["mujoco"]["classes"]) == 5
+    assert len(r["mujoco"]["classes"]) == 6
     m = r["backends"]["mjx"]
     assert m["reference_hands_equal"] and m["classes"] == r["mujoco"]["classes"]
     assert m["reference_as_expected"] is None  # 60 steps: the expectations are the episode's
