@@ -44,7 +44,6 @@ DIRECTIONS = {
     "-y": (0.0, -1.0, 0.0),
 }
 DIRECTION_NAMES = tuple(DIRECTIONS)
-KINDS = ("pull", "shake")
 
 
 def weight(cfg: Config) -> float:

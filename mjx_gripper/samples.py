@@ -41,6 +41,11 @@ class Samples(NamedTuple):
     def num_samples(self) -> int:
         return int(np.shape(self.angle)[0])
 
+    @property
+    def has_test(self) -> bool:
+        """Whether the samples run a grasp test after the episode (grasp_tests.py)."""
+        return self.pull is not None or self.shake is not None
+
 
 def training_samples(cfg: Config) -> Samples:
     """The thesis's training samples: the configured angles, no noise; the sphere has one."""

@@ -135,7 +135,7 @@ def world_key(cfg: Config, num_threads: int = 0) -> Config:
 
 def has_test(ts: TrialSet) -> bool:
     """Whether a TrialSet's trials run a grasp test after the episode (grasp_tests.py)."""
-    return ts.samples.pull is not None or ts.samples.shake is not None
+    return ts.samples.has_test
 
 
 def _pow2(n: int) -> int:
