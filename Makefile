@@ -44,6 +44,14 @@ $(VENV)/.installed: pyproject.toml
 		rm -rf $(VENV) && "$$py" -m venv $(VENV); \
 	fi
 	$(VENV)/bin/python -m pip install -e '.[dev]'
+	@# An in-place upgrade from a one-package MuJoCo (3.x) to the split 4.x packages leaves
+	@# mujoco-core's files deleted by the old package's uninstall: reinstall the three.
+	@$(VENV)/bin/python -c 'import mujoco' 2>/dev/null || { \
+		v=$$($(VENV)/bin/python -c 'from importlib.metadata import version as v; print(v("mujoco"))'); \
+		echo "repairing MuJoCo $$v's split packages (mujoco, mujoco-core, mujoco-studio)"; \
+		$(VENV)/bin/python -m pip install --force-reinstall --no-deps "mujoco==$$v" \
+			"mujoco-core==$$v" "mujoco-studio==$$v"; }
+	$(VENV)/bin/python -c 'import mujoco, mujoco.mjx'
 	touch $@
 
 # `make evolve ARGS=--resume` passes only the variables given on the command line (or in the

@@ -3,8 +3,10 @@ bit-identity with the code before controllers existed, on MuJoCo C.
 
 - `tests/data/script_golden.json` holds sha256 digests of every Outcome field of a short
   evolution (10 hands, 3 generations, 1500 steps) and of six reference worlds at the full
-  episode, recorded on MuJoCo C before the controller genome was added; the script must
-  reproduce them bit for bit.
+  episode, recorded on MuJoCo C with the code before the controller genome was added (8c9950e);
+  the script must reproduce them bit for bit. A new MuJoCo release changes the bits: the
+  digests are then recorded again by running 8c9950e's code under it (for MuJoCo 4.1.0 they
+  were, and equal the current code's).
 - An evolved controller whose genes are the script's (`script_genes`) runs the script's
   physics bit for bit; genes of inactive blocks are inert; the operators carry the genes with
   the blocks and keep every genome valid (hypothesis).
