@@ -1,4 +1,5 @@
-"""Two corrections to MJX 3.17's JAX backend so that it simulates our grasps as MuJoCo C does.
+"""Two corrections to MJX's JAX backend (3.17, and 4.1.0 still) so that it simulates our grasps
+as MuJoCo C does.
 
 `install()` (called by the `mjx` backend, `backends/mjx.py`, only; MuJoCo C and MuJoCo Warp
 are untouched) puts both into MJX, once per process.
