@@ -115,31 +115,77 @@ def bench_compiled(cfg: Config, num_worlds: int, name: str = DEFAULT_BENCH) -> d
 
 
 def bench_peer(cfg: Config, num_worlds: int, num_threads: int = 0) -> dict:
-    """The same hands for the same steps on MuJoCo C over all cores."""
+    """The same hands for the same steps on MuJoCo C (`mujoco.rollout`) with `num_threads`
+    threads (0: the config's, else one per core). The hands' models are built first and timed
+    apart (`build_s`), as the compiling backends' compile is: `run_s` is the stepping alone."""
     from .backends.mujoco_c import MujocoC
 
     peer = MujocoC(cfg, num_threads)
     worlds = bench_worlds(cfg, num_worlds)
     t0 = time.perf_counter()
-    out = peer.simulate(worlds)
+    models = [peer.hand_model(worlds.active[i], worlds.length[i], worlds.height[i],
+                              worlds.scale[i]) for i in range(num_worlds)]
+    build_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = peer.simulate_models(models, peer.idx, worlds)
     run_s = time.perf_counter() - t0
     peer.close()
     steps = cfg.world.num_steps
-    return {"backend": peer.name, "worlds": num_worlds, "steps": steps, "run_s": run_s,
-            "threads": peer.num_threads, "env_steps_per_s": num_worlds * steps / run_s,
+    return {"backend": peer.name, "worlds": num_worlds, "steps": steps, "build_s": build_s,
+            "run_s": run_s, "threads": peer.num_threads,
+            "env_steps_per_s": num_worlds * steps / run_s,
+            "env_steps_per_s_per_thread": num_worlds * steps / run_s / peer.num_threads,
             "hand_evals_per_s": num_worlds / run_s,
             "unstable": int(np.asarray(out.unstable).sum()),
             "overflow": int(np.asarray(out.overflow).sum())}
 
 
+def peer_threads(cores: int | None = None) -> tuple[int, ...]:
+    """The peer's default thread counts: 1, 2, 4, ... below the host's cores, then all of
+    them (os.cpu_count: logical cores, hyperthreads included)."""
+    cores = cores or os.cpu_count() or 1
+    counts, t = [], 1
+    while t < cores:
+        counts.append(t)
+        t *= 2
+    return (*counts, cores)
+
+
+def run_peers(cfg: Config, worlds: tuple[int, ...], threads: tuple[int, ...],
+              log=print) -> list[dict]:
+    """The peer scan: every thread count at the first batch size (`worlds[0]`, one population
+    by default), then the other batch sizes at the best thread count found and at the most
+    threads (one run where they are the same). Rows as `bench_peer`'s."""
+    rows = []
+
+    def one(w, t):
+        r = bench_peer(cfg, w, t)
+        rows.append(r)
+        log(f"  mujoco W={w:6d}  {r['threads']:3d} threads  run {r['run_s']:7.2f} s  "
+            f"{r['env_steps_per_s']:10.0f} env-steps/s  "
+            f"({r['env_steps_per_s_per_thread']:.0f} a thread; models built in "
+            f"{r['build_s']:.2f} s)")
+        return r
+
+    first = [one(worlds[0], t) for t in threads]
+    best_t = max(first, key=lambda r: r["env_steps_per_s"])["threads"]
+    for w in worlds[1:]:
+        for t in dict.fromkeys((best_t, max(r["threads"] for r in first))):
+            one(w, t)
+    return rows
+
+
 def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None = None,
-              peer_worlds: int = 400, out_dir: Path | None = None, log=print,
-              time_budget_s: float | None = None, backend: str = DEFAULT_BENCH) -> dict:
+              peer_worlds=(400,), out_dir: Path | None = None, log=print,
+              time_budget_s: float | None = None, backend: str = DEFAULT_BENCH,
+              peer_thread_counts: tuple[int, ...] | None = None) -> dict:
     """Runs the benchmark, writes the JSON (again after every batch size, so a run cut short
     keeps what it measured), prints and returns the results. The peer runs first (it is fast);
     with `time_budget_s`, batch sizes that would start after the budget is spent are skipped
     and listed under "skipped". `backend`: "mjx", "warp", a comma list of them ("warp,mjx"),
-    or "auto" (`bench_backends`)."""
+    or "auto" (`bench_backends`). `peer_worlds`: the peer's batch sizes (an int for one; 0 or
+    () for none), scanned over `peer_thread_counts` (default `peer_threads()`) by
+    `run_peers`."""
     from .jax_setup import enable_compilation_cache
 
     start = time.monotonic()
@@ -155,11 +201,10 @@ def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None
     backends = bench_backends(backend)
     tag = "" if backends == [DEFAULT_BENCH] else "-" + "-".join(backends)
     path = out_dir / f"{kind}{tag}-{dt.date.today().isoformat()}.json"
-    peer = None
-    if peer_worlds:
-        peer = bench_peer(cfg, peer_worlds)
-        log(f"  mujoco W={peer_worlds:6d}  ({peer['threads']} threads)  "
-            f"run {peer['run_s']:7.2f} s  {peer['env_steps_per_s']:10.0f} env-steps/s")
+    if isinstance(peer_worlds, int):
+        peer_worlds = (peer_worlds,) if peer_worlds else ()
+    peers = (run_peers(cfg, tuple(peer_worlds), tuple(peer_thread_counts or peer_threads()),
+                       log) if peer_worlds else [])
     rows, skipped = [], []
     for backend, w in [(b, w) for b in backends for w in batch_sizes]:
         if time_budget_s is not None and time.monotonic() - start > time_budget_s:
@@ -170,8 +215,8 @@ def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None
         rows.append(r)
         log(f"  {backend:6s} W={w:6d}  compile {r['compile_s']:6.1f} s  run {r['run_s']:7.2f} s  "
             f"{r['env_steps_per_s']:10.0f} env-steps/s")
-        _write_json(path, _summary(cfg, info, rows, peer, skipped))
-    result = _summary(cfg, info, rows, peer, skipped)
+        _write_json(path, _summary(cfg, info, rows, peers, skipped))
+    result = _summary(cfg, info, rows, peers, skipped)
     _write_json(path, result)
     log(_table(result))
     log(f"wrote {path}")
@@ -196,13 +241,25 @@ def bench_backends(name: str) -> list[str]:
     return names
 
 
-def _summary(cfg: Config, info: dict, rows: list, peer: dict | None, skipped: list) -> dict:
+def _best(rows: list) -> dict | None:
+    return max(rows, key=lambda r: r["env_steps_per_s"]) if rows else None
+
+
+def _summary(cfg: Config, info: dict, rows: list, peers: list, skipped: list) -> dict:
+    """The results: the compiling backends' rows ("mjx"), every peer row ("peers"), the best
+    peer ("peer"), the best row against the best peer (`speedup_vs_peer`) and, per batch size
+    both ran, the best compiling backend against the best peer at that size
+    (`speedup_at_equal_worlds`)."""
     full = 4000
     per_gen = {}  # each backend's first 400-world row (one population)
     for r in rows:
         if r["worlds"] == 400:
             per_gen.setdefault(r["backend"], r["run_s"] * full / cfg.world.num_steps)
-    best = max(rows, key=lambda r: r["env_steps_per_s"]) if rows else None
+    best, peer = _best(rows), _best(peers)
+    equal = {}
+    for w in sorted({r["worlds"] for r in rows} & {r["worlds"] for r in peers}):
+        equal[str(w)] = (_best([r for r in rows if r["worlds"] == w])["env_steps_per_s"]
+                         / _best([r for r in peers if r["worlds"] == w])["env_steps_per_s"])
     return {
         "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         "device": info,
@@ -212,12 +269,14 @@ def _summary(cfg: Config, info: dict, rows: list, peer: dict | None, skipped: li
         "mjx": sorted(rows, key=lambda r: r["worlds"]),
         "skipped": list(skipped),
         "peer": peer,
+        "peers": peers,
         "seconds_per_generation_100x4": min(per_gen.values()) if per_gen else None,
         "seconds_per_generation_100x4_by_backend": per_gen,
         "best_backend": best["backend"] if best else None,
         "best_env_steps_per_s": best["env_steps_per_s"] if best else None,
         "speedup_vs_peer": (best["env_steps_per_s"] / peer["env_steps_per_s"]
                             if peer and best else None),
+        "speedup_at_equal_worlds": equal,
         "versions": _versions(),
     }
 
@@ -236,13 +295,13 @@ def _versions() -> dict:
 
 
 def _table(r: dict) -> str:
-    lines = [f"{'backend':8s} {'worlds':>7s} {'steps':>6s} {'compile s':>10s} {'run s':>8s} "
-             f"{'1st run s':>10s} {'env-steps/s':>12s} {'hand-evals/s':>13s} {'peak MiB':>9s} "
-             f"{'prog MiB':>9s}"]
-    for x in r["mjx"] + ([r["peer"]] if r["peer"] else []):
+    lines = [f"{'backend':8s} {'threads':>7s} {'worlds':>7s} {'steps':>6s} {'compile s':>10s} "
+             f"{'run s':>8s} {'1st run s':>10s} {'env-steps/s':>12s} {'hand-evals/s':>13s} "
+             f"{'peak MiB':>9s} {'prog MiB':>9s}"]
+    for x in r["mjx"] + r.get("peers", []):
         peak = x.get("peak_bytes")
         lines.append(
-            f"{x['backend']:8s} {x['worlds']:7d} {x['steps']:6d} "
+            f"{x['backend']:8s} {x.get('threads', ''):>7} {x['worlds']:7d} {x['steps']:6d} "
             f"{x.get('compile_s', float('nan')):10.1f} {x['run_s']:8.2f} "
             f"{x.get('first_run_s', float('nan')):10.2f} "
             f"{x['env_steps_per_s']:12.0f} {x['hand_evals_per_s']:13.1f} "
@@ -251,8 +310,11 @@ def _table(r: dict) -> str:
     for backend, s in r["seconds_per_generation_100x4_by_backend"].items():
         lines.append(f"seconds per generation (100 x 4, 4000 steps), {backend}: {s:.1f}")
     if r["speedup_vs_peer"]:
-        lines.append(f"best MJX ({r['best_backend']}) / MuJoCo C peer: "
-                     f"{r['speedup_vs_peer']:.2f}x")
+        p = r["peer"]
+        lines.append(f"best MJX ({r['best_backend']}) / best MuJoCo C peer ({p['worlds']} "
+                     f"worlds, {p['threads']} threads): {r['speedup_vs_peer']:.2f}x")
+    for w, x in r.get("speedup_at_equal_worlds", {}).items():
+        lines.append(f"  at {w} worlds, best MJX / best MuJoCo C peer: {x:.2f}x")
     lines.append("peak MiB: the process's device-memory peak so far (JAX's allocator); prog MiB: "
                  "the executable's own need")
     if r.get("skipped"):
@@ -607,9 +669,14 @@ def add_arguments(p) -> None:
                         "first contacts, so the contact phase is measured; per-step rates "
                         "scale to 4000. --check, --evolve: default the full episode, "
                         "world.num_steps)")
-    p.add_argument("--peer", type=int, default=None, metavar="W",
-                   help="timing: worlds for the MuJoCo C peer on all cores (0: skip; default "
-                        f"{DEFAULT_PEER})")
+    p.add_argument("--peer", default=None, metavar="W,W,..",
+                   help="timing: batch sizes for the MuJoCo C peer (0: no peer; default "
+                        f"{DEFAULT_PEER}, 4000 and the largest of --batches). The first is run "
+                        "at every --peer-threads count, the others at the best count and at "
+                        "the most")
+    p.add_argument("--peer-threads", default=None, metavar="T,T,..",
+                   help="timing: the peer's thread counts (default 1, 2, 4, ... and all "
+                        "cores)")
     p.add_argument("--random", type=int, default=None, metavar="N",
                    help=f"--check: random bench hands beside the reference hands (default "
                         f"{CHECK_RANDOM})")
@@ -639,33 +706,32 @@ def options(args) -> dict:
             "steps": args.steps}
     if args.steps is not None and args.steps < 1:
         raise ValueError("--steps must be >= 1")
-    for flag, value in (("--steps", args.steps), ("--peer", args.peer),
-                        ("--random", args.random)):
+    for flag, value in (("--steps", args.steps), ("--random", args.random)):
         if value is not None and value > INT32_MAX:  # a world count or step count of JAX's
             raise ValueError(f"{flag} {show(value)}: must be <= {INT32_MAX}")
     if args.out is not None and "\0" in args.out:  # else a traceback after the measurement
         raise ValueError(f"--out {show(args.out)}: a path cannot hold a NUL character")
     only = {"--batches": (args.batches, "time"), "--peer": (args.peer, "time"),
+            "--peer-threads": (args.peer_threads, "time"),
             "--budget": (args.budget, "time"), "--random": (args.random, "check")}
     for flag, (value, its_mode) in only.items():
         if value is not None and mode != its_mode:
             what = {"time": "the timing (no --check or --evolve)", "check": "--check"}[its_mode]
             raise ValueError(f"{flag} is an option of {what}")
     if mode == "time":
-        text = args.batches or ",".join(map(str, DEFAULT_BATCHES))
-        try:
-            batches = [int(x) for x in text.split(",") if x]
-            if not batches or min(batches) < 1 or max(batches) > INT32_MAX:
-                raise ValueError
-        except ValueError:
-            raise ValueError(f"--batches {show(text)}: expected positive integers (at most "
-                             f"{INT32_MAX}), e.g. 400,4000,16000") from None
-        peer = DEFAULT_PEER if args.peer is None else args.peer
-        if peer < 0:
-            raise ValueError("--peer must be >= 0")
+        batches = _counts("--batches", args.batches or ",".join(map(str, DEFAULT_BATCHES)),
+                          "400,4000,16000", INT32_MAX)
+        if args.peer is None:
+            peer = tuple(dict.fromkeys((DEFAULT_PEER, 4000, max(batches))))
+        elif args.peer.strip() == "0":
+            peer = ()
+        else:
+            peer = _counts("--peer", args.peer, "400,4000 (or 0: no peer)", INT32_MAX)
+        threads = (peer_threads() if args.peer_threads is None else
+                   _counts("--peer-threads", args.peer_threads, "1,2,4", MAX_PEER_THREADS))
         if args.budget is not None and not args.budget > 0:  # nan too
             raise ValueError(f"--budget {args.budget}: must be > 0 seconds (inf: no limit)")
-        opts.update(batches=tuple(batches), peer=peer, budget=args.budget,
+        opts.update(batches=batches, peer=peer, peer_threads=threads, budget=args.budget,
                     steps=args.steps or DEFAULT_STEPS)
     elif mode == "check":
         n = CHECK_RANDOM if args.random is None else args.random
@@ -682,6 +748,23 @@ def options(args) -> dict:
     elif args.backend != "auto":
         bench_backends(args.backend)
     return opts
+
+
+MAX_PEER_THREADS = 4096  # --peer-threads: a thread pool of this many at most
+
+
+def _counts(flag: str, text: str, example: str, most: int) -> tuple[int, ...]:
+    """A comma list of positive integers, at most `most`; ValueError naming `flag`."""
+    from .config import show
+
+    try:
+        values = tuple(int(x) for x in text.split(",") if x.strip())
+        if not values or min(values) < 1 or max(values) > most:
+            raise ValueError
+    except ValueError:
+        raise ValueError(f"{flag} {show(text)}: expected positive integers (at most {most}), "
+                         f"e.g. {example}") from None
+    return values
 
 
 def evolve_backend(name: str) -> str:
@@ -703,4 +786,5 @@ def run_options(cfg: Config, opts: dict, backend: str, out_dir=None, log=print) 
                           out_dir, log)
     return run_bench(cfg, batch_sizes=opts["batches"], num_steps=opts["steps"],
                      peer_worlds=opts["peer"], out_dir=out_dir, log=log,
-                     time_budget_s=opts["budget"], backend=backend)
+                     time_budget_s=opts["budget"], backend=backend,
+                     peer_thread_counts=opts["peer_threads"])

@@ -476,6 +476,7 @@ def options(root: Path) -> dict[str, dict[str, st.SearchStrategy | None]]:
                   "--object": shapes, "--size": sizes,
                   "--batches": st.sampled_from(["400", "1,2", "0", "4,-4", ",", "x"]) | junk_text,
                   "--steps": int_text, "--peer": int_text, "--random": int_text,
+                  "--peer-threads": st.sampled_from(["1", "1,2", "0", "9999"]) | junk_text,
                   "--backend": choice_of(["auto", "mjx", "warp", "mujoco", "mjx,warp", ","]),
                   "--set": set_items, "--out": outs, "--budget": float_text},
         "reproduce": {"--profile": st.sampled_from(
