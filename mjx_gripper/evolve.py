@@ -44,7 +44,7 @@ import numpy as np
 
 from mjx_gripper.config import Config
 from mjx_gripper.evaluation import Evaluation, evaluation_of
-from mjx_gripper.fitness import Outcome
+from mjx_gripper.fitness import HOLD, Outcome, classify
 from mjx_gripper.genome import Genome, describe, index, num_blocks, random_population
 from mjx_gripper.operators import next_population
 from mjx_gripper.refine import refine_population
@@ -182,8 +182,10 @@ def step(cfg: Config, root: Key, state: EvolutionState | None,
     return accept(proposal, evaluation, state)
 
 
-def generation_metrics(state: EvolutionState, seconds: float) -> Metrics:
-    """The metrics row of an evaluated generation (io.run_dir.METRIC_FIELDS)."""
+def generation_metrics(state: EvolutionState, seconds: float, cfg: Config) -> Metrics:
+    """The metrics row of an evaluated generation (io.run_dir.METRIC_FIELDS); `best_held`: in
+    how many of its samples the generation's best hand holds (`fitness.classify` with cfg's
+    thresholds), all of them when it solves the task."""
     fitness = np.asarray(state.fitness, np.float64)
     blocks = np.asarray(num_blocks(state.population))
     i = int(np.argmax(ranked(state.fitness)))
@@ -198,6 +200,7 @@ def generation_metrics(state: EvolutionState, seconds: float) -> Metrics:
         "seconds": float(seconds),
         "num_unstable": int(np.sum(state.outcome.unstable)),  # overflowed samples included
         "num_overflow": int(np.sum(state.outcome.overflow)),  # of which the engine overflowed
+        "best_held": int(np.sum(classify(state.outcome, cfg)[i] == HOLD)),
     }
 
 

@@ -50,11 +50,15 @@ def _duration(seconds: float) -> str:
     return f"{minutes}m" if minutes < 60 else f"{minutes // 60}h{minutes % 60:02d}m"
 
 
-def progress_line(metrics: Metrics, num_generations: int, eta_seconds: float | None) -> str:
-    """'gen  17/250  best 41.2  mean 12.9  median 3.1  blocks 7.4  1.8 s/gen  (eta 7m)'."""
+def progress_line(metrics: Metrics, num_generations: int, eta_seconds: float | None,
+                  num_samples: int | None = None) -> str:
+    """'gen  17/250  best 41.2  held 3/4  mean 12.9  median 3.1  blocks 7.4  1.8 s/gen  (eta 7m)'
+    ("held": the best hand's samples held, of `num_samples`; left out when not given)."""
     width = len(str(num_generations))
+    held = (f"held {metrics['best_held']}/{num_samples}  " if num_samples is not None
+            and metrics.get("best_held", -1) >= 0 else "")
     line = (f"gen {metrics['generation']:>{width}}/{num_generations}  "
-            f"best {metrics['best']:.1f}  mean {metrics['mean']:.1f}  "
+            f"best {metrics['best']:.1f}  {held}mean {metrics['mean']:.1f}  "
             f"median {metrics['median']:.1f}  blocks {metrics['mean_blocks']:.1f}  "
             f"{metrics['seconds']:.1f} s/gen")
     if eta_seconds is not None:
@@ -85,8 +89,9 @@ class RunSession:
     """
 
     def __init__(self, cfg: Config, rd: RunDir, resume: bool, evaluator: Evaluator,
-                 progress: Callable[[str], None] = print):
-        self.cfg, self.rd, self.progress = cfg, rd, progress
+                 progress: Callable[[str], None] = print,
+                 stop: Callable[[Metrics], bool] | None = None):
+        self.cfg, self.rd, self.progress, self.stop = cfg, rd, progress, stop
         self.num_generations = cfg.ga.num_generations
         self.num_samples = fitness_samples(cfg).num_samples  # S x replicas
         self.full_worlds = cfg.ga.population_size * self.num_samples
@@ -108,8 +113,14 @@ class RunSession:
             self.state, self.rows = None, []
 
     @property
+    def stopped(self) -> bool:
+        """Whether `stop` said so of the last generation's metrics row."""
+        return self.stop is not None and bool(self.rows) and self.stop(self.rows[-1])
+
+    @property
     def done(self) -> bool:
-        return self.state is not None and self.state.generation >= self.num_generations - 1
+        return self.state is not None and (self.state.generation >= self.num_generations - 1
+                                           or self.stopped)
 
     def pending(self):
         """The hands to simulate next (a Genome, possibly of 0 hands), or None when done."""
@@ -125,10 +136,10 @@ class RunSession:
         proposal, first = self._proposal, self.state is None
         self.state = accept(proposal, evaluation, self.state)
         seconds = time.perf_counter() - self._start
-        self.rows.append(generation_metrics(self.state, seconds))
+        self.rows.append(generation_metrics(self.state, seconds, self.cfg))
         self._record()
         g = self.state.generation
-        if (g + 1) % self.cfg.run.checkpoint_every == 0 or g == self.num_generations - 1:
+        if (g + 1) % self.cfg.run.checkpoint_every == 0 or self.done:
             checkpoint.save(self.rd.checkpoint_dir, self.state, self.ckpt_info)
         eta = None
         if not first:
@@ -136,7 +147,8 @@ class RunSession:
             # The first step of a process compiles next_population: leave it out of the rate.
             if len(self.timed) > 1:
                 eta = float(np.mean(self.timed[1:])) * (self.num_generations - 1 - g)
-        line = progress_line(self.rows[-1], self.num_generations, eta)
+        line = progress_line(self.rows[-1], self.num_generations, eta,
+                             self.state.outcome.unstable.shape[-1])
         if proposal.num_simulated < len(proposal.source):
             line += f"  [{proposal.num_simulated}/{len(proposal.source)} simulated]"
         self.progress(line)
@@ -220,7 +232,8 @@ def _evolve(sessions: list[RunSession], evaluator: Evaluator) -> None:
 
 def run_many(cfgs: list[Config], run_dirs: list[str | Path] | None = None, resume: bool = False,
              progress: Callable[[str], None] = print, evaluator: Evaluator | None = None,
-             labels: bool = True) -> list[tuple[EvolutionState, Path]]:
+             labels: bool = True, stop: Callable[[Metrics], bool] | None = None
+             ) -> list[tuple[EvolutionState, Path]]:
     """Evolves several runs (seeds, sizes of one shape) in lock-step, one batched evaluation
     per generation. Each run writes its own run directory, exactly as alone; runs may be at
     different generations when resumed (`resume`: each run with a checkpoint continues from it).
@@ -230,6 +243,8 @@ def run_many(cfgs: list[Config], run_dirs: list[str | Path] | None = None, resum
       progress: called with one line per generation and run (prefixed by the run's object and
         seed when `labels`).
       evaluator: an Evaluator for cfgs[0]'s world (built, and closed at the end, if None).
+      stop: called with each generation's metrics row; a run it returns True for ends there
+        (checkpointed, its final files written), as if that were its last generation.
     """
     batch_compatible(cfgs)
     rds = [RunDir(p) for p in (run_dirs or [default_run_dir(c) for c in cfgs])]
@@ -251,7 +266,7 @@ def run_many(cfgs: list[Config], run_dirs: list[str | Path] | None = None, resum
             label = f"{cfg.object.size} {cfg.object.shape} seed {cfg.run.seed}"
             say = progress if not labels else (
                 lambda line, label=label: progress(f"[{label}] {line}"))
-            sessions.append(RunSession(cfg, rd, go_on, evaluator, say))
+            sessions.append(RunSession(cfg, rd, go_on, evaluator, say, stop))
         _evolve(sessions, evaluator)
         return [(s.finish(), s.rd.path) for s in sessions]
     finally:
@@ -261,8 +276,8 @@ def run_many(cfgs: list[Config], run_dirs: list[str | Path] | None = None, resum
 
 
 def run(cfg: Config, run_dir: str | Path | None = None, resume: bool = False,
-        progress: Callable[[str], None] = print,
-        evaluator: Evaluator | None = None) -> tuple[EvolutionState, Path]:
+        progress: Callable[[str], None] = print, evaluator: Evaluator | None = None,
+        stop: Callable[[Metrics], bool] | None = None) -> tuple[EvolutionState, Path]:
     """Evolves generations 0..num_generations-1 into a run directory; returns (state, run dir).
 
     Args:
@@ -271,10 +286,12 @@ def run(cfg: Config, run_dir: str | Path | None = None, resume: bool = False,
         io.run_dir.RESUMABLE_KEYS, e.g. more generations); an error if there is none.
       progress: called with one line per generation.
       evaluator: an Evaluator for cfg (built, and closed at the end, if None).
+      stop: as run_many's.
     """
     rd = RunDir(run_dir if run_dir is not None else default_run_dir(cfg))
     check_run_dir(rd, cfg, resume, checkpoint.read_info(rd.checkpoint_dir))
     if evaluator is not None:
         _check_evaluator(evaluator, cfg, same_size=True)
-    ((state, path),) = run_many([cfg], [rd.path], resume, progress, evaluator, labels=False)
+    ((state, path),) = run_many([cfg], [rd.path], resume, progress, evaluator, labels=False,
+                                stop=stop)
     return state, path

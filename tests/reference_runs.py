@@ -28,7 +28,7 @@ def reference_run(path: Path, hand: str = "medium_sphere", seed: int = 0,
     rd.start(cfg, make_meta(cfg, "mujoco", "cpu"))
     rd.append_metrics({"generation": 0, "best": 1.0, "mean": 0.5, "median": 0.5,
                        "best_ever": 1.0, "mean_blocks": 3.0, "best_blocks": 3, "seconds": 0.1,
-                       "num_unstable": 0, "num_overflow": 0})
+                       "num_unstable": 0, "num_overflow": 0, "best_held": 0})
     h = load_reference_hands()[hand]
     rd.write_best_genome(0, to_dict(Genome(h.active, h.length, h.height)), 1.0)
     return rd

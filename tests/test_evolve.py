@@ -19,7 +19,7 @@ import pytest
 from mjx_gripper import evolve, runner
 from mjx_gripper.config import Config, load_config
 from mjx_gripper.evaluation import Evaluator
-from mjx_gripper.fitness import Outcome
+from mjx_gripper.fitness import HOLD, Outcome, classify
 from mjx_gripper.genome import Genome, index, is_valid, stack
 from mjx_gripper.io import checkpoint
 from mjx_gripper.io.run_dir import RunDir, RunDirError
@@ -324,7 +324,7 @@ def test_unmutated_elite_clones_keep_their_fitness(tiny_cfg, tiny_evaluator):
     for g in (1, 2):
         elites = np.asarray(select_elites(state.fitness, ga.num_elites))
         new = evolve.step(cfg, root, state, evaluate_fn)
-        metrics = evolve.generation_metrics(new, 0.0)
+        metrics = evolve.generation_metrics(new, 0.0, cfg)
         for rank, parent in enumerate(elites):
             child = rank * ga.clones_per_elite
             assert_same_genome(index(new.population, child), index(state.population, parent))
@@ -350,16 +350,21 @@ def test_metrics_row(tiny_cfg, tiny_evaluator):
     samples = training_samples(tiny_cfg)
     state = evolve.step(tiny_cfg, jax.random.key(0), None,
                         lambda g: tiny_evaluator.evaluate(g, samples))
-    m = evolve.generation_metrics(state, 1.5)
+    m = evolve.generation_metrics(state, 1.5, tiny_cfg)
     assert m["generation"] == 0 and m["seconds"] == 1.5
     assert m["best"] == float(np.max(state.fitness)) == m["best_ever"]
     assert m["mean"] == pytest.approx(float(np.mean(state.fitness)))
     assert m["median"] == pytest.approx(float(np.median(state.fitness)))
     assert m["mean_blocks"] == tiny_cfg.ga.initial_blocks == m["best_blocks"]
     assert m["num_unstable"] == int(np.sum(state.outcome.unstable))
+    best = int(np.argmax(evolve.ranked(state.fitness)))
+    assert m["best_held"] == int(np.sum(classify(state.outcome, tiny_cfg)[best] == HOLD))
     line = runner.progress_line(m, 250, 420.0)
-    assert line.startswith("gen   0/250  best ")
+    assert line.startswith("gen   0/250  best ") and "held" not in line
     assert "blocks 3.0" in line and "1.5 s/gen" in line and line.endswith("(eta 7m)")
+    samples = state.outcome.unstable.shape[-1]
+    assert f"  held {m['best_held']}/{samples}  mean " in runner.progress_line(m, 250, None,
+                                                                               samples)
 
 
 def test_evaluator_for_another_world_is_refused(tiny_cfg, tiny_evaluator, tmp_path):
@@ -395,3 +400,24 @@ def test_a_short_evolution_improves_the_medium_sphere(medium_sphere, tmp_path):
     assert state.outcome.max_height[i, 0] > lifted  # the best hand really lifts the sphere
     assert state.outcome.final_height[i, 0] > cfg.fitness.held_height  # and still holds it
     assert not bool(np.any(state.outcome.unstable))
+
+
+def test_a_stopped_run_ends_at_that_generation_checkpointed(tiny_cfg, tiny_evaluator, tmp_path):
+    """runner.run's `stop`: the run ends at the first generation the predicate accepts, with
+    its checkpoint and final files, as if that were its last; resuming goes on from there."""
+    cfg = tiny_cfg.with_overrides({"ga.num_generations": 5, "run.checkpoint_every": 10})
+    seen = []
+
+    def stop(row):
+        seen.append(row["generation"])
+        return row["generation"] == 1
+
+    state, path = runner.run(cfg, tmp_path / "r", progress=quiet, evaluator=tiny_evaluator,
+                             stop=stop)
+    rd = RunDir(path)
+    assert state.generation == 1 and [r["generation"] for r in rd.read_metrics()] == [0, 1]
+    assert rd.population_path.exists() and rd.fitness_plot_path.exists()
+    assert checkpoint.read_info(rd.checkpoint_dir)
+    assert checkpoint.load(rd.checkpoint_dir)[0].generation == 1
+    state, _ = runner.run(cfg, path, resume=True, progress=quiet, evaluator=tiny_evaluator)
+    assert state.generation == 4 and len(rd.read_metrics()) == 5

@@ -62,7 +62,8 @@ def fake_run(path: Path, seed: int = 0, overrides: dict | None = None) -> RunDir
     for g in range(cfg.ga.num_generations):
         rd.append_metrics({"generation": g, "best": 1.0, "mean": 0.5, "median": 0.5,
                            "best_ever": 1.0, "mean_blocks": 3.0, "best_blocks": 3,
-                           "seconds": 0.1, "num_unstable": 0, "num_overflow": 0})
+                           "seconds": 0.1, "num_unstable": 0, "num_overflow": 0,
+                           "best_held": 0})
     rd.write_best_genome(0, hand, 1.0)
     return rd
 

@@ -14,7 +14,7 @@ from mjx_gripper import episode, evolve
 from mjx_gripper.backends.mujoco_c import MujocoC, warned_worlds
 from mjx_gripper.config import Config, ObjectConfig
 from mjx_gripper.evaluation import evaluation_of, hand_fitness
-from mjx_gripper.fitness import FAIL, Outcome, classify
+from mjx_gripper.fitness import FAIL, HOLD, Outcome, classify
 from mjx_gripper.genome import Genome
 from mjx_gripper.reference import reference_worlds
 from mjx_gripper.scene import build_model
@@ -85,8 +85,9 @@ def test_an_overflowed_sample_is_never_an_elite_or_the_best():
     assert float(state.best_fitness) == 15.0  # hand 1, not hand 0
     elites = np.argsort(-evolve.ranked(state.fitness), kind="stable")[:3]
     assert 0 not in elites
-    m = evolve.generation_metrics(state, 0.0)
+    m = evolve.generation_metrics(state, 0.0, SHORT)
     assert m["num_overflow"] == 1 and m["num_unstable"] == 1 and m["best"] == 15.0
+    assert m["best_held"] == int(np.sum(classify(state.outcome, SHORT)[1] == HOLD))
     assert classify(state.outcome, SHORT)[0, 0] == FAIL
     # a later generation whose best overflowed keeps the clean best ever
     worse = outcomes([[f, 40000.0]] * p, unstable=[[True, False]] * p,

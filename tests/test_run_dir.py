@@ -35,3 +35,16 @@ def test_run_dirs_are_found_by_their_best_hand(tmp_path):
     grid = [rd.path.relative_to(tmp_path) for rd in grid_run_dirs(tmp_path)]
     assert grid == [Path("box-large/seed-1"), Path("cylinder-small/seed-0"),
                     Path("sphere-medium/seed-0")]
+
+
+def test_an_older_runs_metrics_read_with_the_added_columns_marked(tmp_path):
+    # a metrics.csv from before num_overflow and best_held: no overflow, held not recorded
+    rd = RunDir(tmp_path)
+    rd.metrics_path.write_text("generation,best,mean,median,best_ever,mean_blocks,best_blocks,"
+                               "seconds,num_unstable\n0,2.5,1.0,1.0,2.5,9.0,7,0.5,1\n")
+    (row,) = rd.read_metrics()
+    assert row["num_overflow"] == 0 and row["best_held"] == -1
+    assert row["best_blocks"] == 7 and row["best"] == 2.5
+    rd.write_metrics([row])  # a resume rewrites it with every column
+    assert rd.metrics_path.read_text().splitlines()[0].endswith(",num_overflow,best_held")
+    assert rd.read_metrics() == [row]

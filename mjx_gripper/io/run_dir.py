@@ -56,10 +56,12 @@ from mjx_gripper.io import atomic
 
 METRIC_FIELDS = (
     "generation", "best", "mean", "median", "best_ever", "mean_blocks", "best_blocks",
-    "seconds", "num_unstable", "num_overflow",
+    "seconds", "num_unstable", "num_overflow", "best_held",
 )
-INT_FIELDS = ("generation", "best_blocks", "num_unstable", "num_overflow")
-ADDED_FIELDS = ("num_overflow",)  # absent from older runs' metrics.csv: read as 0
+INT_FIELDS = ("generation", "best_blocks", "num_unstable", "num_overflow", "best_held")
+# Columns absent from older runs' metrics.csv, read as these: no overflow (the flag came later);
+# best_held (samples the generation's best hand held) -1, not recorded.
+ADDED_FIELDS = {"num_overflow": 0, "best_held": -1}
 # Settings a resumed run may change: they do not alter the evolution's numbers.
 RESUMABLE_KEYS = ("ga.num_generations", "run.checkpoint_every", "run.num_threads",
                   "run.out_dir", "run.backend", "run.reuse_fitness")
@@ -359,7 +361,8 @@ class RunDir:
 
     def read_metrics(self) -> list[dict[str, Any]]:
         """The rows of metrics.csv (an unfinished last line, from a kill mid-append, dropped;
-        columns added since a run was written read as 0). RunDirError if it is damaged."""
+        columns added since a run was written read as ADDED_FIELDS says). RunDirError if it is
+        damaged."""
         if not self.metrics_path.exists():
             return []
         try:
@@ -398,7 +401,7 @@ class RunDir:
 
 def _metric_value(name: str, text: str | None) -> int | float:
     if text is None and name in ADDED_FIELDS:
-        return 0
+        return ADDED_FIELDS[name]
     if text is None:
         raise ValueError(f"no {name} column")
     return int(text) if name in INT_FIELDS else float(text)
