@@ -1,6 +1,7 @@
 """`mjx-gripper bench` (`make bench`): rollout speed on the default JAX device against the
 MuJoCo C peer; with `--check` the compiling backends' outcome classes against MuJoCo C
-(`run_check`), with `--evolve` seconds a generation of evolution (`run_evolve`).
+(`run_check`), with `--evolve` seconds a generation of evolution (`run_evolve`), with `--solve`
+the time until the best hand holds in every sample (`solve_time.py`).
 
 The timing (`run_bench`) measures, for one object: the MJX rollout's compile time
 (`lower().compile()`, timed apart from the run) and its run time per batch size W (worlds =
@@ -631,14 +632,17 @@ def add_arguments(p) -> None:
     from .config import SHAPES, SIZES
 
     p.description = (
-        "Three measurements on this machine, each written to a JSON file in the results "
+        "Four measurements on this machine, each written to a JSON file in the results "
         "folder. Default: the rollout's compile and run time per batch size on the compiling "
         "backends (MJX's JAX backend, MuJoCo Warp) against the MuJoCo C peer on every core "
         "(<device>[-<backends>]-<date>.json). --check: do the compiling backends give MuJoCo "
         "C's outcome classes on the reference hands and on random hands? "
         "(<device>-check-<backends>-<date>.json). --evolve RUNS:GENERATIONS: seconds a "
         "generation of runner.run_many, and whether seed 0 alone equals seed 0 batched "
-        "(<device>-evolve-<shape>-<runs>x<generations>-<backend>-<date>.json).")
+        "(<device>-evolve-<shape>-<runs>x<generations>-<backend>-<date>.json). --solve "
+        "SEEDS:MAXGEN: per backend, the wall time and generations until the best hand holds "
+        "in every sample (<device>-solve-<shape>-<size>-<seeds>x<maxgen>-<backends>-"
+        "<date>.json).")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--check", action="store_true",
                       help="agreement with MuJoCo C instead of the timing: the reference hands "
@@ -649,6 +653,13 @@ def add_arguments(p) -> None:
                            "random hands' class agreement, touch-time and final-height "
                            "differences, unstable worlds; MuJoCo C's reference classes "
                            "against the expectations (at the full episode)")
+    mode.add_argument("--solve", metavar="SEEDS:MAXGEN",
+                      help="time to solution instead: seeds 0..SEEDS-1 of the object (default "
+                           f"the {SOLVE_OBJECT[1]} {SOLVE_OBJECT[0]}) evolved one at a time on "
+                           "each --backend (a comma list; mujoco included) until the "
+                           "generation's best hand holds in every sample, at most MAXGEN "
+                           "generations; per seed the wall time and the generations, after a "
+                           "warm-up that compiles (timed apart)")
     mode.add_argument("--evolve", metavar="RUNS:GENERATIONS",
                       help="evolution timing instead: RUNS runs of the object (the three sizes "
                            "in turn, seeds 0..; a mesh at --size) evolved together by "
@@ -692,6 +703,7 @@ def add_arguments(p) -> None:
                    help="timing: skip batch sizes that would start after this many seconds")
 
 
+SOLVE_OBJECT = ("capsule", "medium")  # --solve's object unless --object/--size say otherwise
 MAX_EVOLVE_RUNS = 1000  # --evolve RUNS: each is a config (and a run directory) made up front
 
 
@@ -700,8 +712,9 @@ def options(args) -> dict:
     object, size, steps and the mode's own; ValueError with the one line to print."""
     from .config import INT32_MAX, show
 
-    mode = "check" if args.check else "evolve" if args.evolve else "time"
-    shape, size = CHECK_OBJECT if mode == "check" else ("capsule", "large")
+    mode = ("check" if args.check else "evolve" if args.evolve else "solve" if args.solve
+            else "time")
+    shape, size = {"check": CHECK_OBJECT, "solve": SOLVE_OBJECT}.get(mode, ("capsule", "large"))
     opts = {"mode": mode, "object": args.object or shape, "size": args.size or size,
             "steps": args.steps}
     if args.steps is not None and args.steps < 1:
@@ -716,7 +729,8 @@ def options(args) -> dict:
             "--budget": (args.budget, "time"), "--random": (args.random, "check")}
     for flag, (value, its_mode) in only.items():
         if value is not None and mode != its_mode:
-            what = {"time": "the timing (no --check or --evolve)", "check": "--check"}[its_mode]
+            what = {"time": "the timing (no --check, --evolve or --solve)",
+                    "check": "--check"}[its_mode]
             raise ValueError(f"{flag} is an option of {what}")
     if mode == "time":
         batches = _counts("--batches", args.batches or ",".join(map(str, DEFAULT_BATCHES)),
@@ -738,6 +752,14 @@ def options(args) -> dict:
         if n < 0:
             raise ValueError("--random must be >= 0")
         opts["random"] = n
+    elif mode == "solve":
+        from .solve_time import parse_solve, solve_backends
+
+        opts["seeds"], opts["generations"] = parse_solve(args.solve)
+        if opts["seeds"] > MAX_EVOLVE_RUNS or opts["generations"] > INT32_MAX:
+            raise ValueError(f"--solve {show(args.solve)}: at most {MAX_EVOLVE_RUNS} seeds "
+                             f"and {INT32_MAX} generations")
+        opts["backends"] = solve_backends(args.backend)
     else:
         opts["runs"], opts["generations"] = parse_evolve(args.evolve)
         if opts["runs"] > MAX_EVOLVE_RUNS or opts["generations"] > INT32_MAX:
@@ -745,7 +767,7 @@ def options(args) -> dict:
                              f"and {INT32_MAX} generations")
     if mode == "evolve":  # --backend checked here, before jax: "auto" is resolved later
         evolve_backend(args.backend)
-    elif args.backend != "auto":
+    elif mode != "solve" and args.backend != "auto":
         bench_backends(args.backend)
     return opts
 
@@ -781,6 +803,11 @@ def run_options(cfg: Config, opts: dict, backend: str, out_dir=None, log=print) 
     """Runs the measurement `options` chose."""
     if opts["mode"] == "check":
         return run_check(cfg, opts["random"], opts["steps"], backend.split(","), out_dir, log)
+    if opts["mode"] == "solve":
+        from .solve_time import run_solve
+
+        return run_solve(cfg, opts["seeds"], opts["generations"], opts["backends"],
+                         opts["steps"], out_dir, log)
     if opts["mode"] == "evolve":
         return run_evolve(cfg, opts["runs"], opts["generations"], opts["steps"], backend,
                           out_dir, log)

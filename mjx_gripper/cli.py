@@ -742,11 +742,12 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
 
 
 @command("bench", "time the rollout per batch size against the MuJoCo C peer; --check: the "
-         "backends' outcome classes against MuJoCo C; --evolve: seconds a generation "
-         "(writes benchmarks/results/<device>-*.json)", add_bench_arguments)
+         "backends' outcome classes against MuJoCo C; --evolve: seconds a generation; "
+         "--solve: time until the best hand holds in every sample (writes "
+         "benchmarks/results/<device>-*.json)", add_bench_arguments)
 def bench_command(args: argparse.Namespace) -> int:
-    """`mjx-gripper bench`: bench.run_bench, bench.run_check (--check) or bench.run_evolve
-    (--evolve)."""
+    """`mjx-gripper bench`: bench.run_bench, bench.run_check (--check), bench.run_evolve
+    (--evolve) or solve_time.run_solve (--solve)."""
     prog = "mjx-gripper bench"
     from mjx_gripper.bench import options  # no jax import
 
@@ -761,6 +762,7 @@ def bench_command(args: argparse.Namespace) -> int:
         from mjx_gripper.bench import bench_backends, evolve_backend, run_options
     try:
         backend = (evolve_backend(args.backend) if opts["mode"] == "evolve"
+                   else args.backend if opts["mode"] == "solve"
                    else ",".join(bench_backends(args.backend)))
     except ValueError as e:
         return fail(prog, str(e))

@@ -1,5 +1,5 @@
 """The benchmark suite: every `benchmarks/*.py` imports without running anything and has a
-`--help`; `mjx-gripper bench --check` and `--evolve` on tiny shapes write their JSON. The check's
+`--help`; `mjx-gripper bench --check`, `--evolve` and `--solve` on tiny shapes write their JSON. The check's
 MuJoCo C half and the evolution (on MuJoCo C) run in the core tier; the check on MJX shares
 tests/test_bench.py's MJX program (large sphere, 5 worlds, 60 steps) and its tier (slow)."""
 
@@ -134,8 +134,33 @@ def test_bench_evolve_times_generations_and_checks_batch_identity(tmp_path):
     assert r["bit_reproducible"] is True and r["seed0_alone_equals_batch"] is True
 
 
+def test_bench_solve_stops_each_seed_at_its_first_solving_generation(tmp_path):
+    status = main(["bench", "--solve", "2:4", "--object", "sphere", "--size", "medium",
+                   "--backend", "mujoco", "--set", "ga.population_size=10",
+                   "--out", str(tmp_path)])
+    assert status == 0
+    (path,) = tmp_path.glob("cpu-solve-sphere-medium-2x4-mujoco-*.json")
+    r = json.loads(path.read_text())
+    (e,) = r["backends"]
+    assert e["backend"] == "mujoco" and e["num_samples"] == 1 and e["warmup_s"] > 0
+    assert [s["seed"] for s in e["seeds"]] == [0, 1] and r["max_generations"] == 4
+    for s in e["seeds"]:
+        held = s["best_held"]
+        assert len(held) == s["generations"] and all(0 <= h <= 1 for h in held)
+        if s["solved_generation"] is None:  # ran to the end without a hold
+            assert s["generations"] == 4 and max(held) == 0
+        else:  # stopped at the first generation whose best hand held
+            assert held.index(1) == s["solved_generation"] == s["generations"] - 1
+        assert s["wall_s"] >= s["gen_s"] > 0
+    assert e["solved"] == sum(s["solved_generation"] is not None for s in e["seeds"])
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--check", "--batches", "8"], "--batches"),
+    (["--solve", "3"], "SEEDS:MAXGEN"),
+    (["--solve", "0:5"], "SEEDS:MAXGEN"),
+    (["--solve", "1:1", "--backend", "mujoco,gpu"], "auto, one of"),
+    (["--solve", "1:1", "--peer", "4"], "--peer is an option of the timing"),
     (["--evolve", "3"], "RUNS:GENERATIONS"),
     (["--evolve", "1:1", "--backend", "gpu"], "auto, mjx, warp, mujoco"),
     (["--check", "--evolve", "1:1"], "not allowed"),
