@@ -313,9 +313,9 @@ def _table(r: dict) -> str:
     if r["speedup_vs_peer"]:
         p = r["peer"]
         lines.append(f"best MJX ({r['best_backend']}) / best MuJoCo C peer ({p['worlds']} "
-                     f"worlds, {p['threads']} threads): {r['speedup_vs_peer']:.2f}x")
+                     f"worlds, {p['threads']} threads): {r['speedup_vs_peer']:.3g}x")
     for w, x in r.get("speedup_at_equal_worlds", {}).items():
-        lines.append(f"  at {w} worlds, best MJX / best MuJoCo C peer: {x:.2f}x")
+        lines.append(f"  at {w} worlds, best MJX / best MuJoCo C peer: {x:.3g}x")
     lines.append("peak MiB: the process's device-memory peak so far (JAX's allocator); prog MiB: "
                  "the executable's own need")
     if r.get("skipped"):

@@ -1,7 +1,8 @@
 """The benchmark suite: every `benchmarks/*.py` imports without running anything and has a
-`--help`; `mjx-gripper bench --check`, `--evolve` and `--solve` on tiny shapes write their JSON. The check's
-MuJoCo C half and the evolution (on MuJoCo C) run in the core tier; the check on MJX shares
-tests/test_bench.py's MJX program (large sphere, 5 worlds, 60 steps) and its tier (slow)."""
+`--help`; `mjx-gripper bench --check`, `--evolve` and `--solve` on tiny shapes write their
+JSON. The check's MuJoCo C half and the evolution (on MuJoCo C) run in the core tier, the
+solve in the slower one; the check on MJX shares tests/test_bench.py's MJX program (large
+sphere, 5 worlds, 60 steps) and its tier (slow)."""
 
 import importlib.util
 import json
@@ -134,6 +135,7 @@ def test_bench_evolve_times_generations_and_checks_batch_identity(tmp_path):
     assert r["bit_reproducible"] is True and r["seed0_alone_equals_batch"] is True
 
 
+@pytest.mark.slow  # ten generations of evolution: the slower tier
 def test_bench_solve_stops_each_seed_at_its_first_solving_generation(tmp_path):
     status = main(["bench", "--solve", "2:4", "--object", "sphere", "--size", "medium",
                    "--backend", "mujoco", "--set", "ga.population_size=10",
@@ -173,3 +175,12 @@ def test_bench_modes_reject_bad_arguments(argv, message, capsys):
         status = e.code
     assert status == 2
     assert message in capsys.readouterr().err
+
+
+def test_solved_at_is_the_first_generation_held_in_every_sample():
+    from mjx_gripper.solve_time import parse_solve, solved_at
+
+    rows = [{"generation": g, "best_held": h} for g, h in enumerate([1, 3, 4, 2, 4])]
+    assert solved_at(rows, 4) == 2 and solved_at(rows, 5) is None
+    assert solved_at(rows[:2], 4) is None and solved_at(rows, 1) == 0
+    assert parse_solve("5:50") == (5, 50)
