@@ -33,7 +33,7 @@ Iterations per step are `solver_niter[0]` (the first island) and the sum over th
 Sanity check: the max |qpos| gap between the cold replay's state at each period's end and the
 record's next start (the object's coordinates left out in its appearance period), and each
 mode's final object height (`Outcome.final_height`: z at the end - z when it appeared) against
-the backend's. Writes OUT (default benchmarks/results/warmstart_study-cpu.json). The full
+the backend's. Writes OUT (default benchmarks/results/cpu-warmstart-study-<date>.json). The full
 default episode (4000 steps), 4 shapes x 8 worlds x 3 modes, took ~30 s on the shared 2-core
 CPU under nice.
 """
@@ -219,7 +219,8 @@ def main(argv=None) -> dict:
     p.add_argument("--random", type=int, default=5, help="random hands beside the 3 reference")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="config override, repeatable")
-    p.add_argument("--out", default=str(RESULTS / "warmstart_study-cpu.json"))
+    today = datetime.date.today().isoformat()
+    p.add_argument("--out", default=str(RESULTS / f"cpu-warmstart-study-{today}.json"))
     args = p.parse_args(argv)
     sets = dict(kv.split("=", 1) for kv in args.sets)
 
