@@ -497,16 +497,23 @@ def run_check(cfg: Config, n_random: int = CHECK_RANDOM, num_steps: int | None =
 
 # ------------------------------------------------------------ --evolve: seconds a generation
 
-def parse_evolve(spec: str) -> tuple[int, int]:
-    """"RUNS:GENERATIONS" -> (runs, generations); ValueError with the message to print."""
+def parse_pair(flag: str, spec: str, form: str, example: str) -> tuple[int, int]:
+    """"A:B", two positive integers -> (a, b); ValueError naming `flag` and `form`."""
+    from .config import show
+
     try:
-        runs, gens = (int(x) for x in spec.split(":"))
-        if runs < 1 or gens < 1:
+        a, b = (int(x) for x in spec.split(":"))
+        if a < 1 or b < 1:
             raise ValueError
     except ValueError:
-        raise ValueError(f"--evolve {spec!r}: expected RUNS:GENERATIONS, two positive "
-                         "integers, e.g. 10:3") from None
-    return runs, gens
+        raise ValueError(f"{flag} {show(spec)}: expected {form}, two positive integers, e.g. "
+                         f"{example}") from None
+    return a, b
+
+
+def parse_evolve(spec: str) -> tuple[int, int]:
+    """"RUNS:GENERATIONS" -> (runs, generations); ValueError with the message to print."""
+    return parse_pair("--evolve", spec, "RUNS:GENERATIONS", "10:3")
 
 
 def evolve_configs(cfg: Config, runs: int, generations: int, tag: str) -> list[Config]:

@@ -32,16 +32,10 @@ WARMUP_GENERATIONS = 2
 
 def parse_solve(text: str) -> tuple[int, int]:
     """'SEEDS:MAXGEN' -> (seeds, max generations), both >= 1; ValueError with the line."""
-    from .config import show
+    from .bench import parse_pair
 
-    try:
-        seeds, gens = (int(x) for x in text.split(":"))
-        if seeds < 1 or gens < 1:
-            raise ValueError
-    except ValueError:
-        raise ValueError(f"--solve {show(text)}: expected SEEDS:MAXGEN, two positive integers "
-                         "(e.g. 5:50: seeds 0-4, at most 50 generations each)") from None
-    return seeds, gens
+    return parse_pair("--solve", text, "SEEDS:MAXGEN", "5:50 (seeds 0-4, at most 50 generations "
+                      "each)")
 
 
 def solve_backends(name: str) -> list[str]:
