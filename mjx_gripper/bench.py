@@ -8,9 +8,11 @@ The timing (`run_bench`) measures, for one object: the MJX rollout's compile tim
 hands x samples), from one population (400 = 100 hands x 4 samples) up to what fills the device;
 env-steps/s (W x steps / run seconds) and hand-evaluations/s (worlds / s); seconds per
 generation of 100 x 4 at the full 4000 steps; peak device memory; and the peer, classic MuJoCo C
-(`mujoco.rollout`, one thread per core) running the same hands for the same steps, with the
-ratio. Results go to `benchmarks/results/<device>-<date>.json` and a table is printed. The check
-and the evolution timing write `<device>-check-...` and `<device>-evolve-...` beside it.
+(`mujoco.rollout`) running the same hands for the same steps at several batch sizes and thread
+counts (`run_peers`), with the ratio best against best and at equal worlds. Results go to
+`benchmarks/results/<device>-<date>.json` and a table is printed. The check, the evolution
+timing and the time to solution write `<device>-check-...`, `<device>-evolve-...` and
+`<device>-solve-...` beside it.
 
 The hands are random genomes with a uniform number of blocks per finger (0 to 3), so the
 benchmark sees realistic contact loads, not generation 0's three-block hands only.
