@@ -95,9 +95,9 @@ def time_seeds(cfg: Config, seeds: int, max_generations: int, backend: str, tmp:
                              "gen_s": float(sum(r["seconds"] for r in rows)),
                              "best_held": [r["best_held"] for r in rows],
                              "best_fitness": float(max(r["best_ever"] for r in rows))})
+            n = f"{len(rows)} generation{'s' if len(rows) != 1 else ''}"
             log(f"  {ev.backend.name} seed {seed}: "
-                + (f"solved at generation {g} ({len(rows)} generations)" if g is not None
-                   else f"not solved in {len(rows)} generations")
+                + (f"solved at generation {g} ({n})" if g is not None else f"not solved in {n}")
                 + f", {wall:.1f} s")
         name, device = ev.backend.name, ev.backend.device
     finally:
