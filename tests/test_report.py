@@ -210,6 +210,7 @@ def test_sweep_in_two_worker_processes_equals_one_process(sweep, tmp_path):
     assert [r.status for r in again.runs] == ["skipped", "skipped"]
 
 
+@pytest.mark.slow  # its own sweep and report (~13 s): make test stays under 4 min on 2 cores
 def test_report_shows_an_evolved_hands_controller(tmp_path):
     """A tiny evolved run (controller.kind = "evolved"): its best hand's row carries the
     controller summary, and report.md tables its genes per block in N m and shares of the
