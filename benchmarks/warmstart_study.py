@@ -171,8 +171,7 @@ def run_shape(shape: str, size: str, steps: int | None, n_random: int, sets: dic
     record: list = []
     t0 = time.perf_counter()
     try:
-        models = [backend.hand_model(worlds.active[i], worlds.length[i], worlds.height[i],
-                                     worlds.scale[i]) for i in range(worlds.num_worlds)]
+        models = backend.hand_models(worlds)
         out = backend.simulate_models(models, backend.idx, worlds, record=record)
     finally:
         backend.close()

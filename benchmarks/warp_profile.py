@@ -55,8 +55,7 @@ def profiled_state(shape: str = "capsule", size: str = "large", n_hands: int = 8
     peer = MujocoC(cfg, 1)
     worlds = reference_worlds(cfg, ["full"], n_hands - 1)
     worlds = worlds._replace(scale=np.full(n_hands, size_scale(cfg), np.float32))  # SIZE
-    models = [peer.hand_model(worlds.active[i], worlds.length[i], worlds.height[i],
-                              worlds.scale[i]) for i in range(n_hands)]
+    models = peer.hand_models(worlds)
     record = []
     peer.simulate_models(models, peer.idx, worlds, record=record)
     peer.close()

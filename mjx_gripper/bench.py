@@ -126,8 +126,7 @@ def bench_peer(cfg: Config, num_worlds: int, num_threads: int = 0) -> dict:
     peer = MujocoC(cfg, num_threads)
     worlds = bench_worlds(cfg, num_worlds)
     t0 = time.perf_counter()
-    models = [peer.hand_model(worlds.active[i], worlds.length[i], worlds.height[i],
-                              worlds.scale[i]) for i in range(num_worlds)]
+    models = peer.hand_models(worlds)
     build_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     out = peer.simulate_models(models, peer.idx, worlds)
@@ -186,9 +185,8 @@ def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None
     keeps what it measured), prints and returns the results. The peer runs first (it is fast);
     with `time_budget_s`, batch sizes that would start after the budget is spent are skipped
     and listed under "skipped". `backend`: "mjx", "warp", a comma list of them ("warp,mjx"),
-    or "auto" (`bench_backends`). `peer_worlds`: the peer's batch sizes (an int for one; 0 or
-    () for none), scanned over `peer_thread_counts` (default `peer_threads()`) by
-    `run_peers`."""
+    or "auto" (`bench_backends`). `peer_worlds`: the peer's batch sizes (() for none), scanned
+    over `peer_thread_counts` (default `peer_threads()`) by `run_peers`."""
     from .jax_setup import enable_compilation_cache
 
     start = time.monotonic()
@@ -198,14 +196,9 @@ def run_bench(cfg: Config, batch_sizes=(400, 4000, 16000), num_steps: int | None
     info = _device_info()
     log(f"bench: {cfg.object.shape}/{cfg.object.size} on {info['device_kind']} "
         f"({info['platform']}), {cfg.world.num_steps} steps")
-    out_dir = Path(out_dir) if out_dir else RESULTS_DIR
-    out_dir.mkdir(parents=True, exist_ok=True)
-    kind = info["device_kind"].replace(" ", "_").replace("/", "_")
     backends = bench_backends(backend)
     tag = "" if backends == [DEFAULT_BENCH] else "-" + "-".join(backends)
-    path = out_dir / f"{kind}{tag}-{dt.date.today().isoformat()}.json"
-    if isinstance(peer_worlds, int):
-        peer_worlds = (peer_worlds,) if peer_worlds else ()
+    path = results_path(info, out_dir, tag)
     peers = (run_peers(cfg, tuple(peer_worlds), tuple(peer_thread_counts or peer_threads()),
                        log) if peer_worlds else [])
     rows, skipped = [], []
@@ -282,6 +275,15 @@ def _summary(cfg: Config, info: dict, rows: list, peers: list, skipped: list) ->
         "speedup_at_equal_worlds": equal,
         "versions": _versions(),
     }
+
+
+def results_path(info: dict, out_dir, study: str) -> Path:
+    """`<out_dir>/<device><study>-<date>.json` (out_dir made; default RESULTS_DIR), the device
+    `_device_info`'s kind with spaces and slashes as underscores."""
+    out_dir = Path(out_dir) if out_dir else RESULTS_DIR
+    out_dir.mkdir(parents=True, exist_ok=True)
+    kind = info["device_kind"].replace(" ", "_").replace("/", "_")
+    return out_dir / f"{kind}{study}-{dt.date.today().isoformat()}.json"
 
 
 def _write_json(path: Path, result: dict) -> None:
@@ -451,11 +453,7 @@ def run_check(cfg: Config, n_random: int = CHECK_RANDOM, num_steps: int | None =
     log(f"  mujoco: reference {result['mujoco']['classes'][:n_ref]} at {steps} steps; at the "
         f"full episode {result['reference']['mujoco_full_episode']}, expected {expected}: "
         f"{'as expected' if all(ok) else 'NOT as expected'}; {c_s:.1f} s")
-    kind = info["device_kind"].replace(" ", "_").replace("/", "_")
-    out_dir = Path(out_dir) if out_dir else RESULTS_DIR
-    out_dir.mkdir(parents=True, exist_ok=True)
-    tag = "-".join(backends) or "mujoco"
-    path = out_dir / f"{kind}-check-{tag}-{dt.date.today().isoformat()}.json"
+    path = results_path(info, out_dir, f"-check-{'-'.join(backends) or 'mujoco'}")
     for name in backends:
         ev = Evaluator(cfg, backend=name)
         t0 = time.perf_counter()
@@ -610,11 +608,7 @@ def run_evolve(cfg: Config, runs: int, generations: int, num_steps: int | None =
                 result["seed0_alone_equals_batch"] = rows(p_alone) == rows(batch[0][1])
         finally:
             ev.close()
-    kind = info["device_kind"].replace(" ", "_").replace("/", "_")
-    out_dir = Path(out_dir) if out_dir else RESULTS_DIR
-    out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / (f"{kind}-evolve-{cfg.object.shape}-{runs}x{generations}-{name}-"
-                      f"{dt.date.today().isoformat()}.json")
+    path = results_path(info, out_dir, f"-evolve-{cfg.object.shape}-{runs}x{generations}-{name}")
     _write_json(path, result)
     log("seconds a generation (run 0): " + ", ".join(f"{s:.1f}" for s in secs)
         + (f"; steady {steady:.2f} s, 250 generations ~{result['projected_250_generations_s']:.0f}"

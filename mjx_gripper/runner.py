@@ -147,8 +147,7 @@ class RunSession:
             # The first step of a process compiles next_population: leave it out of the rate.
             if len(self.timed) > 1:
                 eta = float(np.mean(self.timed[1:])) * (self.num_generations - 1 - g)
-        line = progress_line(self.rows[-1], self.num_generations, eta,
-                             self.state.outcome.unstable.shape[-1])
+        line = progress_line(self.rows[-1], self.num_generations, eta, self.num_samples)
         if proposal.num_simulated < len(proposal.source):
             line += f"  [{proposal.num_simulated}/{len(proposal.source)} simulated]"
         self.progress(line)

@@ -52,9 +52,14 @@ def solve_backends(name: str) -> list[str]:
     return names
 
 
+def solved(row: dict, num_samples: int) -> bool:
+    """Whether a metrics row's best hand held in all `num_samples` samples."""
+    return row["best_held"] >= num_samples
+
+
 def solved_at(rows: list[dict], num_samples: int) -> int | None:
     """The first generation whose best hand held in all `num_samples` samples, or None."""
-    return next((r["generation"] for r in rows if r["best_held"] >= num_samples), None)
+    return next((r["generation"] for r in rows if solved(r, num_samples)), None)
 
 
 def time_seeds(cfg: Config, seeds: int, max_generations: int, backend: str, tmp: Path,
@@ -69,10 +74,6 @@ def time_seeds(cfg: Config, seeds: int, max_generations: int, backend: str, tmp:
     backend = resolve(cfg.run.backend if backend == "auto" else backend)
     cfg = cfg.with_overrides({"run.backend": backend, "run.out_dir": str(tmp)})
     num_samples = fitness_samples(cfg).num_samples
-
-    def solved(row):
-        return row["best_held"] >= num_samples
-
     ev = Evaluator(cfg, backend=backend)
     try:
         warm = cfg.with_overrides({"run.seed": 0, "ga.num_generations": WARMUP_GENERATIONS})
@@ -86,7 +87,7 @@ def time_seeds(cfg: Config, seeds: int, max_generations: int, backend: str, tmp:
             c = cfg.with_overrides({"run.seed": seed, "ga.num_generations": max_generations})
             t0 = time.perf_counter()
             _, path = run(c, tmp / backend / f"seed-{seed}", progress=lambda _: None,
-                          evaluator=ev, stop=solved)
+                          evaluator=ev, stop=lambda row: solved(row, num_samples))
             wall = time.perf_counter() - t0
             rows = RunDir(path).read_metrics()
             g = solved_at(rows, num_samples)
@@ -115,7 +116,7 @@ def time_seeds(cfg: Config, seeds: int, max_generations: int, backend: str, tmp:
 def run_solve(cfg: Config, seeds: int, max_generations: int, backends: list[str],
               num_steps: int | None = None, out_dir: Path | None = None, log=print) -> dict:
     """Time to solution on each of `backends` (module doc); writes and returns the results."""
-    from .bench import RESULTS_DIR, _device_info, _versions, _write_json
+    from .bench import _device_info, _versions, _write_json, results_path
     from .jax_setup import enable_compilation_cache
 
     enable_compilation_cache()
@@ -137,12 +138,9 @@ def run_solve(cfg: Config, seeds: int, max_generations: int, backends: list[str]
         "seeds": list(range(seeds)), "backends": entries,
         "physics": dataclasses.asdict(cfg.physics), "versions": _versions(),
     }
-    kind = info["device_kind"].replace(" ", "_").replace("/", "_")
-    out_dir = Path(out_dir) if out_dir else RESULTS_DIR
-    out_dir.mkdir(parents=True, exist_ok=True)
     names = "-".join(e["backend"] for e in entries)
-    path = out_dir / (f"{kind}-solve-{o.shape}-{o.size}-{seeds}x{max_generations}-{names}-"
-                      f"{dt.date.today().isoformat()}.json")
+    path = results_path(info, out_dir, f"-solve-{o.shape}-{o.size}-{seeds}x{max_generations}-"
+                                       f"{names}")
     _write_json(path, result)
     for e in entries:
         med = e["median_wall_s_solved"]

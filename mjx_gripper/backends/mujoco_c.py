@@ -146,10 +146,13 @@ class MujocoC(Backend):
             self._hands[key] = hand
         return hand
 
+    def hand_models(self, worlds: Worlds) -> list[mujoco.MjModel]:
+        """Each world's hand model (`hand_model`, cached)."""
+        return [self.hand_model(worlds.active[i], worlds.length[i], worlds.height[i],
+                                worlds.scale[i]) for i in range(worlds.num_worlds)]
+
     def _simulate(self, worlds: Worlds) -> Outcome:
-        models = [self.hand_model(worlds.active[i], worlds.length[i], worlds.height[i],
-                                  worlds.scale[i]) for i in range(worlds.num_worlds)]
-        return self.simulate_models(models, self.idx, worlds)
+        return self.simulate_models(self.hand_models(worlds), self.idx, worlds)
 
     def simulate_models(self, models, idx: SceneIndex, worlds: Worlds,
                         record: list | None = None) -> Outcome:
