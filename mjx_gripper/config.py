@@ -254,8 +254,9 @@ class PhysicsConfig:
     ls_iterations: int
     tolerance: float
     solref: tuple[float, float]
+    self_solref: tuple[float, float]  # the hand's own pairs (self_contacts.py)
     solimp: tuple[float, float, float, float, float]
-    finger_finger_contacts: bool
+    self_contacts: bool  # the hand's own pairs ODE collided: block-palm, block-block
     block_ground_contacts: bool
     tip_proxy: bool  # block-ground contact through a sphere at each block's tip
     joint_damping: float  # on each hinge
@@ -299,6 +300,7 @@ class FitnessConfig:
     'Judging an evolved hand')."""
 
     ground_free_bonus: float  # per step with the object off the ground
+    score_above_palm: bool  # eq. 3 also pays where the object's centre is above the palm
     ground_tolerance: float  # lowest point this close to z = 0 counts as touching
     lifted_height: float  # max height gain that counts as 'lifted'
     held_height: float  # final height gain that counts as 'held'
@@ -600,9 +602,9 @@ def validate(cfg: Config) -> None:
     # MuJoCo takes these negative without a word, and the hinges or contacts then gain energy
     for name in ("torsional_friction", "rolling_friction", "joint_damping", "armature"):
         _non_negative(f"physics.{name}", getattr(p, name))
-    for name in ("joint_speed", "open_timeout", "lift_speed", "lift_timeout", "slide_kp"):
+    for name in ("joint_speed", "open_timeout", "lift_speed", "slide_kp"):
         _positive(f"controller.{name}", getattr(c, name))
-    for name in ("lift_delay", "lift_height", "slide_kv"):
+    for name in ("lift_delay", "lift_timeout", "lift_height", "slide_kv"):
         _non_negative(f"controller.{name}", getattr(c, name))
     _choice("controller.kind", c.kind, CONTROLLER_KINDS)
     _choice("controller.initial", c.initial, CONTROLLER_STARTS)

@@ -10,7 +10,8 @@ between `mujoco.rollout` chunks) run the same script:
    hands Open ends after one period; the rule still stands for any start pose.
 2. CLOSE: every hinge is driven inward (+joint_speed) with its capped torque (0.156 / depth).
 3. LIFT: `lift_delay` after the first block-object contact (ours; 0 = the thesis's "as soon
-   as"), or `lift_timeout` after the object appeared without contact, the slide's position
+   as"), or `lift_timeout` after the object appeared without contact (ours; 0 = never, the
+   thesis's script), the slide's position
    target rises at `lift_speed` up to `lift_height`. Fingers keep closing while lifting.
 
 With `controller.kind = "evolved"` (`reactive_step`) each block follows its own genes
@@ -68,6 +69,15 @@ def _appearance(xp, state: ScriptState, t, palm_angle, palm_active, cfg: Config)
     return appear, phase, t_appear, (phase == CLOSE) & ~appear
 
 
+def _timed_out(closing, t, t_appear, cfg: Config):
+    """Whether the lift is due without a touch: `lift_timeout` after the object appeared
+    (0 = never, the thesis's script)."""
+    timeout = cfg.controller.lift_timeout
+    if timeout == 0:  # a static choice
+        return closing & False
+    return closing & (t >= t_appear + timeout)
+
+
 def _slide_target(xp, t, t_lift, slide0, cfg: Config):
     """The slide's position target: slide0 plus the lift so far (lift_speed, up to
     lift_height) once the lift started."""
@@ -97,8 +107,8 @@ def script_step(xp, state: ScriptState, t, palm_angle, palm_active, block_touch,
     appear, phase, t_appear, closing = _appearance(xp, state, t, palm_angle, palm_active, cfg)
     touching = xp.any(block_touch, axis=-1)
     t_touch = xp.where(closing & touching & (state.t_touch < 0), t, state.t_touch)
-    lift_due = ((t_touch >= 0) & (t >= t_touch + c.lift_delay)) | (
-        closing & (t >= t_appear + c.lift_timeout))
+    lift_due = ((t_touch >= 0) & (t >= t_touch + c.lift_delay)) | _timed_out(
+        closing, t, t_appear, cfg)
     t_lift = xp.where(closing & (state.t_lift < 0) & lift_due, t, state.t_lift)
     joint_target = xp.where(phase == CLOSE, c.joint_speed, -c.joint_speed).astype(xp.float32)
     slide_target = _slide_target(xp, t, t_lift, slide0, cfg)
@@ -136,8 +146,8 @@ def reactive_step(xp, state: ScriptState, t, palm_angle, palm_active, block_touc
     need = xp.clip(genes.lift_blocks, 1, xp.maximum(n_active, 1))
     ready = closing & (xp.sum(touched & active, axis=-1) >= need)
     t_ready = xp.where(ready & (state.t_ready < 0), t, state.t_ready)
-    lift_due = ((t_ready >= 0) & (t >= t_ready + genes.lift_delay)) | (
-        closing & (t >= t_appear + c.lift_timeout))
+    lift_due = ((t_ready >= 0) & (t >= t_ready + genes.lift_delay)) | _timed_out(
+        closing, t, t_appear, cfg)
     t_lift = xp.where(closing & (state.t_lift < 0) & lift_due, t, state.t_lift)
     lifting = (t_lift >= 0)[..., None]
     shut = (phase == CLOSE)[..., None]

@@ -78,6 +78,7 @@ class Episode(NamedTuple):
     capped: Any  # int32, physics steps whose solver stopped at its iteration cap unconverged
     place: Any  # [..., 3], m, the object's place in the hand when a grasp test began
     slip: Any  # m, the object's largest displacement from `place` during the grasp test
+    touching: Any  # bool, an active block touched the object at the last control decision
 
 
 class StartValues(NamedTuple):
@@ -104,7 +105,7 @@ def start(xp, shape=(), dtype=None) -> Episode:
     zero = xp.zeros(shape, dtype)
     return Episode(ctl.initial_state(xp, shape), zero, zero, zero, zero, zero,
                    xp.zeros(shape, bool), xp.zeros(shape, bool), xp.zeros(shape, xp.int32),
-                   xp.zeros(tuple(shape) + (3,), dtype), zero)
+                   xp.zeros(tuple(shape) + (3,), dtype), zero, xp.zeros(shape, bool))
 
 
 def start_values(xp, angle, offset, scale, gap, idx) -> StartValues:
@@ -161,6 +162,7 @@ def control(xp, ep: Episode, t, qpos, qvel, active, block_touch, sv: StartValues
         init_h=xp.where(appear, z0, ep.init_h),
         prev_h=xp.where(appear, z0, ep.prev_h),
         max_h=xp.where(appear, z0, ep.max_h),
+        touching=xp.any(block_touch & active, axis=-1),
     )
     return ep, Action(appear, joint_target, slide_target, force_cap)
 
@@ -180,19 +182,29 @@ def place_object(xp, qpos, qvel, appear, pose, idx):
 
 
 def measure(xp, qpos, half, cfg: Config, idx):
-    """(height, horizontal distance from the palm axis, on the ground) of the object; qpos
-    [..., nq], half broadcastable to [..., 3]."""
+    """(height, horizontal distance from the palm axis, on the ground, palm clearance) of the
+    object; qpos [..., nq], half broadcastable to [..., 3]. The palm clearance is the palm's
+    underside height less the object centre's (m): > 0 where the object hangs below the palm."""
     oq = idx.object_qpos
     z = qpos[..., oq + 2]
     rot_zz = objects.quat_zrow(xp, qpos[..., oq + 3:oq + 7])
     low = objects.lowest_point(xp, idx.shape, z, rot_zz, half)
     return (z, xp.linalg.norm(qpos[..., oq:oq + 2], axis=-1),
-            low <= cfg.fitness.ground_tolerance)
+            low <= cfg.fitness.ground_tolerance, palm_underside(qpos, idx) - z)
 
 
-def score_step(xp, ep: Episode, z, distance, on_ground, cfg: Config) -> Episode:
-    """The thesis fitness of one physics step, counted from the object's appearance."""
+def palm_underside(qpos, idx):
+    """The palm's underside height, m: its start height plus the slide's travel."""
+    return idx.palm_height + qpos[..., idx.slide_qpos]
+
+
+def score_step(xp, ep: Episode, z, distance, on_ground, clearance, cfg: Config) -> Episode:
+    """The thesis fitness of one physics step, counted from the object's appearance. Unless
+    `fitness.score_above_palm`, a step whose object centre is above the palm's underside
+    scores 0, as one outside the palm's radius does (judging.py, 'riding')."""
     live = ep.script.phase == ctl.CLOSE
+    if not cfg.fitness.score_above_palm:  # a static choice
+        distance = xp.where(clearance > 0, distance, xp.inf)
     term = step_fitness(xp, z, ep.prev_h, ep.init_h, distance, on_ground,
                         cfg.world.palm_radius, cfg.fitness.ground_free_bonus)
     return ep._replace(
@@ -233,7 +245,7 @@ def num_physics_steps(cfg: Config) -> int:
 def outcome(xp, ep: Episode, qpos, qvel, half, cfg: Config, idx) -> Outcome:
     """The world's Outcome from its final state (float32 / bool fields). A world that overflowed,
     or whose solver stopped at its iteration cap on more than half of the steps, is unstable."""
-    z, dist, on_ground = measure(xp, qpos, half, cfg, idx)
+    z, dist, on_ground, clearance = measure(xp, qpos, half, cfg, idx)
     overflow = ep.overflow | (2 * ep.capped > num_physics_steps(cfg))
     unstable = ep.unstable | overflow | ~(_all_finite(xp, qpos) & _all_finite(xp, qvel))
     s = ep.script
@@ -257,4 +269,6 @@ def outcome(xp, ep: Episode, qpos, qvel, half, cfg: Config, idx) -> Outcome:
         max_speed=ep.max_speed.astype(f32),
         overflow=overflow,
         slip=ep.slip.astype(f32),
+        palm_clearance=xp.where(appeared, clearance, 0.0).astype(f32),
+        touch_end=ep.touching,
     )

@@ -45,35 +45,44 @@ class Outcome(NamedTuple):
     overflow: Any  # bool, a buffer overflowed or the solver capped (episode.py); implies unstable
     slip: Any  # m, the object's largest displacement in the hand during a grasp test
     # (grasp_tests.py); 0 without one
+    palm_clearance: Any  # m, the palm's underside above the object's centre at the end (> 0:
+    # the object hangs below the palm; <= 0: it rides on or above it)
+    touch_end: Any  # bool, an active block touched the object at the last control decision
 
 
 HOLD, DROP, FAIL = 2, 1, 0  # outcome classes (thesis ch. 4): grab and hold / grab then drop / fail
-CLASS_NAMES = {HOLD: "hold", DROP: "drop", FAIL: "fail"}
-CREDIT = {HOLD: 1.0, DROP: 0.5, FAIL: 0.0}
+RIDING = 3  # ours: "held" by the old test but not as a hand holds (judging.py): no credit
+CLASS_NAMES = {HOLD: "hold", DROP: "drop", FAIL: "fail", RIDING: "riding"}
+CREDIT = {HOLD: 1.0, DROP: 0.5, FAIL: 0.0, RIDING: 0.0}
 
 
 def classify(outcome: Outcome, cfg) -> np.ndarray:
     """Outcome class per sample (numpy int8[...]), thresholds from `cfg.fitness`:
 
     - hold: lifted (highest gain >= lifted_height) and still held at the end (final gain >=
-      held_height, off the ground, within the palm radius of the axis);
+      held_height, off the ground, within the palm radius of the axis) as a hand holds: the
+      object's centre below the palm's underside, and a block touching it;
+    - riding: held by the test before, but above the palm (carried on the hand's back, on
+      blocks passing through the palm) or touched by no block (in flight after a throw);
     - drop: lifted, then not held at the end;
     - fail: never lifted, or the simulation blew up.
     """
     f = cfg.fitness
     lifted = np.asarray(outcome.max_height) >= f.lifted_height
-    held = ((np.asarray(outcome.final_height) >= f.held_height)
-            & ~np.asarray(outcome.ground_contact_end, bool)
-            & (np.asarray(outcome.final_distance) <= cfg.world.palm_radius))
+    up = ((np.asarray(outcome.final_height) >= f.held_height)
+          & ~np.asarray(outcome.ground_contact_end, bool)
+          & (np.asarray(outcome.final_distance) <= cfg.world.palm_radius))
+    in_hand = (np.asarray(outcome.palm_clearance) > 0) & np.asarray(outcome.touch_end, bool)
     ok = ~np.asarray(outcome.unstable, bool)
-    return np.where(ok & lifted & held, HOLD, np.where(ok & lifted, DROP, FAIL)).astype(np.int8)
+    return np.where(ok & lifted & up, np.where(in_hand, HOLD, RIDING),
+                    np.where(ok & lifted, DROP, FAIL)).astype(np.int8)
 
 
 def credit(classes) -> np.ndarray:
     """Thesis credit per hand: full (hold), half (drop), none (fail), averaged over the last
     axis (samples)."""
     c = np.asarray(classes)
-    return np.where(c == HOLD, 1.0, np.where(c == DROP, 0.5, 0.0)).mean(-1)
+    return np.where(c == HOLD, 1.0, np.where(c == DROP, 0.5, 0.0)).mean(-1)  # riding: 0
 
 
 def step_fitness(xp, height, prev_height, init_height, distance, on_ground, palm_radius,

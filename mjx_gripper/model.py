@@ -11,8 +11,9 @@ a genome only changes:
   read rbound/aabb, so they are kept consistent);
 - `body_mass`, `body_inertia`, `body_ipos` (solid-box inertia of the block);
 - `actuator_gear` (0 for an inactive block: no torque, no implicit servo damping);
-- `pair_margin` of the block's pairs: -1 m for an inactive block, so its contacts are never
-  active (a contact counts only where distance < margin);
+- `pair_margin` of the block's pairs (with the object, the ground, the palm and other blocks):
+  -1 m for an inactive block, so its contacts are never active (a contact counts only where
+  distance < margin);
 - `dof_damping`: the thesis profile's world damping of the hinges, the slide and the object
   (`ode.dof_damping`; equal to the compiled model's where `physics.linear_damping` and
   `angular_damping` are 0);
@@ -21,9 +22,9 @@ a genome only changes:
   (`set_const`): without them contact and limit softness would belong to the superset, not to
   the hand (docs/physics.md, "Prototype measurements": 18% to 100x errors in accelerations).
 
-An inactive block is parked: 1 mm cube on its hinge, mass 1e-9 kg, inertia 1e-12, no actuator
-force, contacts disabled. With the hinge armature it keeps, it neither touches anything nor
-changes the active blocks' dynamics (tests/test_inertness.py measures it).
+An inactive block is parked: 1 mm cube (its geom `PARK_DROP` below its hinge, its mass on
+it), mass 1e-9 kg, inertia 1e-12, no actuator force, contacts disabled. With the hinge armature
+it keeps, it neither touches anything nor changes the active blocks' dynamics (tests/test_inertness.py measures it).
 
 `hand_fields` is written against an array module `xp`, so the MuJoCo C backend builds its
 per-hand `MjModel`s from exactly the same numbers.
@@ -51,6 +52,9 @@ PARK_SIZE = 5e-4  # m, half size of a parked (inactive) block
 PARK_MASS = 1e-9  # kg
 PARK_INERTIA = 1e-12  # kg m^2
 OFF_MARGIN = -1.0  # m, pair margin of an inactive block: never in contact
+PARK_DROP = 0.5  # m, a parked block's geom hangs this far below its hinge: MuJoCo's convex
+# collider (a block against the palm's mesh) reports a penetrating pair whatever its margin, and
+# a parked block on the rim would be inside the palm
 
 GENOME_FIELDS = (
     "body_pos", "body_mass", "body_inertia", "body_ipos", "geom_size", "geom_pos",
@@ -107,7 +111,8 @@ def hand_fields(xp, base: dict[str, Any], active, length, height, cfg: Config,
         "body_inertia": _set(xp, base["body_inertia"], bodies, inertia),
         "body_ipos": _set(xp, base["body_ipos"], bodies, gpos),
         "geom_size": _set(xp, base["geom_size"], geoms, half),
-        "geom_pos": _set(xp, base["geom_pos"], geoms, gpos),
+        "geom_pos": _set(xp, base["geom_pos"], geoms,
+                         xp.where(act3, gpos, xp.asarray([0.0, 0.0, -PARK_DROP], gpos.dtype))),
         "geom_rbound": _set(xp, base["geom_rbound"], geoms, xp.sqrt(xp.sum(half * half, -1))),
         "geom_aabb": _set(xp, base["geom_aabb"], geoms,
                           xp.concatenate([xp.zeros_like(half), half], -1)),
@@ -128,6 +133,10 @@ def hand_fields(xp, base: dict[str, Any], active, length, height, cfg: Config,
     pm = _set(xp, base["pair_margin"], idx.pair_object_block.reshape(-1), margin)
     if (idx.pair_block_ground >= 0).all():
         pm = _set(xp, pm, idx.pair_block_ground.reshape(-1), margin)
+    if len(idx.pair_self):  # a self pair is on where both its blocks are (the palm always is)
+        b1, b2 = idx.pair_self_blocks[:, 0], idx.pair_self_blocks[:, 1]
+        both = a[b1] & xp.where(b2 >= 0, a[xp.maximum(b2, 0)], True)
+        pm = _set(xp, pm, idx.pair_self, xp.where(both, 0.0, OFF_MARGIN))
     out["pair_margin"] = pm
     return out
 

@@ -57,22 +57,36 @@ def per_step_scale(rate: float, step: float) -> float:
     return rate * step / (1.0 + rate * step)
 
 
-def slip_pair_params(inv_weight: np.ndarray, cfg: Config) -> tuple[np.ndarray, float,
-                                                                     np.ndarray]:
+def slip_pair_params(inv_weight: np.ndarray, cfg: Config, of_object=None
+                     ) -> tuple[np.ndarray, float, np.ndarray]:
     """MuJoCo parameters for pairs of approximate inverse mass `inv_weight` (1/kg, the sum of
     the two bodies' translational `body_invweight0`) that make their contacts ODE's: normal
     rows softened by soft CFM, friction rows creeping at `slip` m/(s N) (module docstring).
+
+    `of_object` (bool [n]; None = all) marks the pairs that touch the object: their softest
+    regulariser decides the one CFM (the impratio is global). Where it is above
+    `physics.soft_cfm` (MuJoCo's cap on d binds: a long timestep), `effective_cfm` says so. A
+    pair of the hand with itself (self_contacts.py) that would pass the cap takes d at the cap:
+    a little softer than ODE's.
 
     Returns (d [n], impratio, solreffriction [n, 2]): solimp is (d, d, width, mid, power).
     """
     p, h = cfg.physics, cfg.world.timestep
     a = np.asarray(inv_weight, np.float64)
-    cap = mujoco.mjMAXIMP
-    # the softest normal regulariser (cfm / h) any pair needs to stay under MuJoCo's cap on d
-    cfm = max(p.soft_cfm, float(np.max(a, initial=0.0)) * h * (1.0 - cap) / cap * (1 + 1e-9))
-    d = a / (a + cfm / h)
+    mask = np.ones(a.shape, bool) if of_object is None else np.asarray(of_object, bool)
+    cfm = effective_cfm(a[mask], cfg)
+    d = np.minimum(a / (a + cfm / h), mujoco.mjMAXIMP)
     solreffriction = np.stack([np.zeros_like(d), -d / h], -1)
     return d, cfm / p.slip, solreffriction
+
+
+def effective_cfm(inv_weight: np.ndarray, cfg: Config) -> float:
+    """The soft CFM MuJoCo can give pairs of these inverse masses at this timestep: the
+    thesis's `physics.soft_cfm`, or more where MuJoCo's cap on d (mjMAXIMP = 0.9999) binds,
+    which needs cfm >= A_hat h (1 - cap) / cap."""
+    cap, h = mujoco.mjMAXIMP, cfg.world.timestep
+    need = float(np.max(inv_weight, initial=0.0)) * h * (1.0 - cap) / cap * (1 + 1e-9)
+    return max(cfg.physics.soft_cfm, need)
 
 
 def pair_inv_weight(m: mujoco.MjModel, pair: int) -> float:

@@ -8,7 +8,8 @@ there (report.write_report: hands.csv, hand_samples.csv, figures, report.md), th
 `OUT/report.md`: the thesis's numbers, then one column per profile.
 
 Every run gets, on top of its profile's file: configs/fast.toml's keys (twice the thesis's
-timestep; `fast=None` to leave them out), then the budget (`DEFAULT_BUDGET`: 30 hands x 20
+timestep; `fast=None` to leave them out; never for a profile of ODE's contacts, `ode_slip`, which
+keeps the thesis's 0.9 ms: `profile_common`), then the budget (`DEFAULT_BUDGET`: 30 hands x 20
 generations), then any common overrides, then the profile's own overrides.
 
 A profile is written `NAME=PATH[:KEY=VALUE,...]` (`parse_profile`), e.g.
@@ -188,6 +189,21 @@ def common_overrides(fast: str | Path | None = FAST_CONFIG,
             **(DEFAULT_BUDGET if budget is None else budget), **(sets or {})}
 
 
+def profile_common(profile: Profile, common: dict[str, Any]) -> dict[str, Any]:
+    """A profile's overrides: `common`, less configs/fast.toml's keys where the profile's contact
+    model is ODE's (`ode_slip`: MuJoCo's impedance cap binds at fast.toml's 1.8 ms, so its
+    runs keep the thesis's 0.9 ms; docs/physics.md), then the profile's own."""
+    from .config import load_config
+
+    merged = {**common, **profile.overrides}
+    if load_config(profile.config, overrides=merged).physics.contact_model == "ode_slip":
+        fast = toml_overrides(FAST_CONFIG)
+        merged = {k: v for k, v in common.items()
+                  if not (k in fast and str(v) == str(fast[k]))}
+        merged.update(profile.overrides)
+    return merged
+
+
 def plan(profiles: Sequence[Profile], objects: Sequence[str], sizes: Sequence[str],
          seeds: Sequence[int], common: dict[str, Any], out_dir: str | Path,
          backend: str | None) -> dict[str, list[Config]]:
@@ -199,7 +215,7 @@ def plan(profiles: Sequence[Profile], objects: Sequence[str], sizes: Sequence[st
     out: dict[str, list[Config]] = {}
     for p in profiles:
         try:
-            out[p.name] = sweep_configs(objects, sizes, seeds, {**common, **p.overrides},
+            out[p.name] = sweep_configs(objects, sizes, seeds, profile_common(p, common),
                                         Path(out_dir) / p.name, backend, p.config)
         except ConfigError as e:
             raise ConfigError(f"profile {p.name} ({p.label}): {e}") from None
@@ -301,9 +317,11 @@ def run_reproduce(profiles: Sequence[Profile], objects: Sequence[str] = SHAPES,
                  f"{_steps(steps)} env-steps at most; {eta}")
         pdir = out_dir / p.name
         pdir.mkdir(parents=True, exist_ok=True)
-        atomic.write_text(pdir / PROFILE_FILE, json.dumps(p.record(common), indent=1) + "\n")
+        mine = profile_common(p, common)
+        record = p.record({k: v for k, v in mine.items() if k in common})
+        atomic.write_text(pdir / PROFILE_FILE, json.dumps(record, indent=1) + "\n")
         start = time.perf_counter()
-        run_sweep(objects, sizes, seeds, {**common, **p.overrides}, pdir, backend, p.config,
+        run_sweep(objects, sizes, seeds, mine, pdir, backend, p.config,
                   progress=lambda line, name=p.name: progress(f"[{name}] {line}"),
                   workers=workers)
         elapsed = time.perf_counter() - start

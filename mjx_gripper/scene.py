@@ -12,8 +12,9 @@ spans local z in [-length, 0] and local x in [-height, 0] (inside the palm rim),
 A deeper block hinges at the end of its parent.
 
 Collisions: every geom has contype = conaffinity = 0 and MuJoCo tests only the explicit `<pair>`s
-listed in `SceneIndex` (object-ground, object-palm, object-block, block-ground; finger-finger
-only if configured), so MJX's fixed contact count stays small (docs/physics.md). Under
+listed in `SceneIndex` (object-ground, object-palm, object-block, block-ground, and the hand's
+own pairs ODE collided: block-palm and block-block, `self_contacts.py`), so MJX's fixed contact
+count holds only pairs that can meet (docs/physics.md). Under
 `physics.contact_model = "ode_slip"` (the thesis profile) every pair's impedance and friction
 reference, and the impratio, are derived from ODE's slip and soft CFM (`ode.py`).
 
@@ -31,7 +32,8 @@ import mujoco
 import numpy as np
 
 from . import objects
-from .config import Config
+from . import self_contacts as sc
+from .config import Config, ConfigError
 from .types import MAX_DEPTH, N_SLOTS
 
 PARK_XY = (3.0, 0.0)  # m, where the object waits (on the ground, far away) until it appears
@@ -63,6 +65,9 @@ class SceneIndex:
     pair_object_palm: int
     pair_object_block: np.ndarray  # int[5, 3]
     pair_block_ground: np.ndarray  # int[5, 3], -1 if block-ground contacts are off
+    pair_self: np.ndarray  # int[n], the hand's own pairs (self_contacts.py); empty if off
+    pair_self_blocks: np.ndarray  # int[n, 2], each one's blocks, flat (slot x 3 + depth); -1
+    # for the palm
     palm_height: float  # m, palm underside with the slide at 0 (same for all sizes)
     gap: float  # m, palm underside above the object top at the start (configured size)
     half_sizes: np.ndarray  # float[3], m, the model's object half extents: scale 1 in a world
@@ -194,11 +199,11 @@ def build_spec(cfg: Config, hand=None) -> mujoco.MjSpec:
 
     _add_object(spec, cfg, object_size(cfg, hand))
 
-    def pair(name, g1, g2):
+    def pair(name, g1, g2, solref=p.solref):
         spec.add_pair(name=name, geomname1=g1, geomname2=g2, condim=p.condim,
                       friction=[p.friction, p.friction, p.torsional_friction,
                                 p.rolling_friction, p.rolling_friction],
-                      solref=list(p.solref), solimp=list(p.solimp))
+                      solref=list(solref), solimp=list(p.solimp))
 
     pair("object_ground", "object", "ground")
     pair("object_palm", "object", "palm")
@@ -209,12 +214,8 @@ def build_spec(cfg: Config, hand=None) -> mujoco.MjSpec:
         for s, d in blocks:
             geom = f"tip_{s}_{d}" if p.tip_proxy else f"block_{s}_{d}"
             pair(f"block_ground_{s}_{d}", geom, "ground")
-    if p.finger_finger_contacts:
-        for s, d1 in blocks:
-            t = (s + 1) % N_SLOTS  # neighbouring fingers only
-            for d2 in range(MAX_DEPTH):
-                if present[t, d2]:
-                    pair(f"finger_{s}_{d1}_{t}_{d2}", f"block_{s}_{d1}", f"block_{t}_{d2}")
+    for a, b in sc.pairs(cfg, present):
+        pair(sc.pair_name(a, b), *sc.geom_names(a, b), solref=p.self_solref)
     if p.contact_model == "ode_slip":
         _ode_slip_pairs(spec, cfg)
     return spec
@@ -225,12 +226,20 @@ def _ode_slip_pairs(spec: mujoco.MjSpec, cfg: Config) -> None:
     contacts behave as ODE's soft-CFM, force-dependent-slip contacts (ode.py). A pair's
     approximate inverse mass comes from this spec compiled as it is (the superset's blocks at
     their largest size, a hand model's at the hand's sizes)."""
-    from .ode import pair_inv_weight, slip_pair_params
+    from .ode import effective_cfm, pair_inv_weight, slip_pair_params
 
     m = spec.compile()
     ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_PAIR, pair.name) for pair in spec.pairs]
-    d, impratio, solreffriction = slip_pair_params(
-        np.array([pair_inv_weight(m, i) for i in ids]), cfg)
+    weights = np.array([pair_inv_weight(m, i) for i in ids])
+    of_object = np.array([pair.name.startswith("object_") for pair in spec.pairs])
+    cfm = effective_cfm(weights[of_object], cfg)
+    if cfm > cfg.physics.soft_cfm * (1 + 1e-6):
+        raise ConfigError(
+            f"world.timestep = {cfg.world.timestep:g}: under physics.contact_model = "
+            f"\"ode_slip\" MuJoCo's impedance cap (d <= {mujoco.mjMAXIMP:g}) would make the "
+            f"soft CFM {cfm:.3g}, not physics.soft_cfm = {cfg.physics.soft_cfm:g}; use the "
+            f"thesis's 0.0009 s (configs/fast.toml is for the default profile)")
+    d, impratio, solreffriction = slip_pair_params(weights, cfg, of_object)
     _, _, width, mid, power = cfg.physics.solimp
     for pair, di, ref in zip(spec.pairs, d, solreffriction, strict=True):
         pair.solimp = [di, di, width, mid, power]
@@ -248,14 +257,14 @@ def object_size(cfg: Config, hand=None) -> str:
 def build_model(cfg: Config) -> tuple[mujoco.MjModel, SceneIndex]:
     """Compiles the superset scene; returns the MjModel and its static indices (cached)."""
     m = build_spec(cfg).compile()
-    return m, _index(m, cfg, objects.compiled_size(cfg))
+    return m, index(m, cfg, objects.compiled_size(cfg))
 
 
 def build_hand_model(cfg: Config, active, length, height) -> tuple[mujoco.MjModel, SceneIndex]:
     """A model holding only the hand's active blocks (no parked ones); indices of absent
     blocks are -1."""
     m = build_spec(cfg, (active, length, height)).compile()
-    idx = _index(m, cfg, cfg.object.size)
+    idx = index(m, cfg, cfg.object.size)
     return with_world_damping(m, cfg, idx, active, length, height), idx
 
 
@@ -275,7 +284,9 @@ def with_world_damping(m: mujoco.MjModel, cfg: Config, idx: SceneIndex, active, 
     return m
 
 
-def _index(m: mujoco.MjModel, cfg: Config, size: str) -> SceneIndex:
+def index(m: mujoco.MjModel, cfg: Config, size: str) -> SceneIndex:
+    """The static indices of a compiled scene whose object is built at `size`."""
+
     def mid(kind, name):
         return mujoco.mj_name2id(m, kind, name)
 
@@ -288,6 +299,7 @@ def _index(m: mujoco.MjModel, cfg: Config, size: str) -> SceneIndex:
     objbody = mid(obj.mjOBJ_BODY, "object")
     objjnt = m.body_jntadr[objbody]
     pairs = {mujoco.mj_id2name(m, obj.mjOBJ_PAIR, i): i for i in range(m.npair)}
+    self_pairs = [(a, b) for a, b in sc.candidate_pairs() if sc.pair_name(a, b) in pairs]
     half_t = cfg.world.palm_thickness / 2
     slot_pos = np.array([[cfg.world.palm_radius * np.cos(2 * np.pi * s / N_SLOTS),
                           cfg.world.palm_radius * np.sin(2 * np.pi * s / N_SLOTS), -half_t]
@@ -314,6 +326,10 @@ def _index(m: mujoco.MjModel, cfg: Config, size: str) -> SceneIndex:
         pair_object_palm=pairs["object_palm"],
         pair_object_block=np.vectorize(lambda sd: pairs.get(f"object_block_{sd}", -1))(blocks),
         pair_block_ground=np.vectorize(lambda sd: pairs.get(f"block_ground_{sd}", -1))(blocks),
+        pair_self=np.array([pairs[sc.pair_name(a, b)] for a, b in self_pairs], int),
+        pair_self_blocks=np.array(
+            [[a[0] * MAX_DEPTH + a[1], -1 if b is sc.PALM else b[0] * MAX_DEPTH + b[1]]
+             for a, b in self_pairs], int).reshape(-1, 2),
         palm_height=objects.palm_start_height(cfg),
         gap=objects.palm_gap(cfg),
         half_sizes=objects.half_sizes(cfg.object.shape, size),
@@ -369,7 +385,7 @@ def build_hand_sensor_model(cfg: Config, active, length, height
     spec = build_spec(cfg, (active, length, height))
     add_touch_sensors(spec, np.asarray(active, bool))
     m = spec.compile()
-    idx = _index(m, cfg, cfg.object.size)
+    idx = index(m, cfg, cfg.object.size)
     return with_world_damping(m, cfg, idx, active, length, height), idx
 
 

@@ -3,10 +3,15 @@ bit-identity with the code before controllers existed, on MuJoCo C.
 
 - `tests/data/script_golden.json` holds sha256 digests of every Outcome field of a short
   evolution (10 hands, 3 generations, 1500 steps) and of six reference worlds at the full
-  episode, recorded on MuJoCo C with the code before the controller genome was added (8c9950e);
-  the script must reproduce them bit for bit. A new MuJoCo release changes the bits: the
-  digests are then recorded again by running 8c9950e's code under it (for MuJoCo 4.1.0 they
-  were, and equal the current code's).
+  episode, on MuJoCo C, twice:
+  - `before_self_contacts`: recorded with the code before the controller genome was added
+    (8c9950e), the world without the hand's own collisions and with eq. 3 paying above the palm
+    (`physics.self_contacts = false`, `fitness.score_above_palm = true`): the script must
+    reproduce them bit for bit there, so nothing else moved. A new MuJoCo release changes the
+    bits: the digests are then recorded again by running 8c9950e's code under it (for MuJoCo
+    4.1.0 they were, and equal the current code's);
+  - `current`: the same worlds in today's default world, recorded when the hand's collisions
+    came (`python tests/test_controller.py record`), so that any later change of the bits shows.
 - An evolved controller whose genes are the script's (`script_genes`) runs the script's
   physics bit for bit; genes of inactive blocks are inert; the operators carry the genes with
   the blocks and keep every genome valid (hypothesis).
@@ -80,14 +85,18 @@ def medium():
     evolved.close()
 
 
-def test_script_is_bit_identical_to_before_controllers(medium):
-    """The script's reference worlds and a short evolution reproduce the recorded digests."""
-    cfg, evaluator, _ = medium
-    out = evaluator.simulate(reference_worlds(cfg, REFERENCE, n_random=3))
-    assert [float(x) for x in out.fitness] == GOLDEN["reference_fitness"]
-    assert digest(out) == GOLDEN["reference_worlds"]
+# The world the `before_self_contacts` digests were recorded in.
+BEFORE_SELF_CONTACTS = {"physics.self_contacts": False, "fitness.score_above_palm": True}
+WORLDS = {"before_self_contacts": BEFORE_SELF_CONTACTS, "current": {}}
 
-    short = load_config(overrides=SHORT_EVOLUTION)
+
+def golden_record(world: dict) -> dict:
+    """The digests of the reference worlds and of the short evolution in `world`'s world."""
+    cfg = load_config(overrides={**MEDIUM, **world})
+    evaluator = Evaluator(cfg, backend="mujoco")
+    out = evaluator.simulate(reference_worlds(cfg, REFERENCE, n_random=3))
+    evaluator.close()
+    short = load_config(overrides={**SHORT_EVOLUTION, **world})
     ev = Evaluator(short, backend="mujoco")
     samples = fitness_samples(short)
     state, digests = None, []
@@ -96,8 +105,20 @@ def test_script_is_bit_identical_to_before_controllers(medium):
                             lambda hands: ev.evaluate(hands, samples))
         digests.append(digest(state.outcome))
     ev.close()
-    assert digests == GOLDEN["evolution"]
-    assert float(state.best_fitness) == GOLDEN["evolution_best_fitness"]
+    return {"evolution": digests, "evolution_best_fitness": float(state.best_fitness),
+            "reference_worlds": digest(out), "reference_fitness": [float(x) for x in out.fitness]}
+
+
+@pytest.mark.parametrize("world", list(WORLDS))
+def test_script_is_bit_identical_to_the_recorded_digests(world):
+    """The script's reference worlds and a short evolution reproduce the recorded digests: in
+    the world before the hand's own collisions (so nothing else changed them) and in today's."""
+    got = golden_record(WORLDS[world])
+    want = GOLDEN[world]
+    assert got["reference_fitness"] == want["reference_fitness"]
+    assert got["reference_worlds"] == want["reference_worlds"]
+    assert got["evolution"] == want["evolution"]
+    assert got["evolution_best_fitness"] == want["evolution_best_fitness"]
 
 
 def test_script_genes_run_the_script_bit_for_bit(medium):
@@ -271,3 +292,14 @@ def test_bad_controller_config_is_one_line():
         with pytest.raises(ConfigError, match=None) as e:
             load_config(overrides={key: value})
         assert words in str(e.value) and "\n" not in str(e.value)
+
+
+if __name__ == "__main__":  # python tests/test_controller.py record: today's digests
+    import sys
+
+    if sys.argv[1:] == ["record"]:
+        path = Path(__file__).parent / "data" / "script_golden.json"
+        data = json.loads(path.read_text())
+        data["current"] = golden_record(WORLDS["current"])
+        path.write_text(json.dumps(data, indent=1) + "\n")
+        print(f"wrote {path}")

@@ -8,6 +8,7 @@ from mjx_gripper.fitness import (
     DROP,
     FAIL,
     HOLD,
+    RIDING,
     Outcome,
     classify,
     credit,
@@ -80,7 +81,7 @@ def test_lowest_point_of_each_shape():
 def outcome(**kw):
     base = dict(fitness=0.0, max_height=0.0, final_height=0.0, touched=False, touch_time=-1.0,
                 lift_time=-1.0, ground_contact_end=True, final_distance=0.0, unstable=False,
-                max_speed=0.0, overflow=False, slip=0.0)
+                max_speed=0.0, overflow=False, slip=0.0, palm_clearance=0.08, touch_end=True)
     base.update(kw)
     return Outcome(**{k: np.asarray([v]) for k, v in base.items()})
 
@@ -97,6 +98,23 @@ def test_classes_on_crafted_outcomes():
     # thresholds come from the config
     assert classify(outcome(max_height=0.019, final_height=0.019,
                             ground_contact_end=False), cfg)[0] == FAIL
+
+
+def test_a_hold_on_the_hands_back_or_untouched_is_riding():
+    """The planted loopholes of the judging rule: an object resting on top of the palm (its
+    centre above the palm's underside) and one in flight at the end (no block touches it) pass
+    every old test of a hold and are judged riding, with no credit."""
+    cfg = Config()
+    held = dict(max_height=0.15, final_height=0.14, ground_contact_end=False)
+    on_top = outcome(**held, palm_clearance=-0.0295)  # 2.95 cm above the underside
+    in_flight = outcome(**held, touch_end=False)
+    for o in (on_top, in_flight, outcome(**held, palm_clearance=0.0)):
+        assert classify(o, cfg)[0] == RIDING
+        assert credit(classify(o, cfg)[None]) == 0.0
+    assert classify(outcome(**held, palm_clearance=1e-4), cfg)[0] == HOLD
+    # a riding sample that was never lifted high enough stays a fail; one that fell, a drop
+    assert classify(outcome(max_height=0.01, palm_clearance=-0.03), cfg)[0] == FAIL
+    assert classify(outcome(max_height=0.15, palm_clearance=-0.03), cfg)[0] == DROP
 
 
 def test_credit_full_half_none_averaged():

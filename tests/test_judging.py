@@ -28,7 +28,8 @@ def outcome(**fields) -> Outcome:
                 touch_time=np.full(n, 0.2, np.float32), lift_time=np.full(n, 0.5, np.float32),
                 ground_contact_end=np.zeros(n, bool), final_distance=np.zeros(n, np.float32),
                 unstable=np.zeros(n, bool), max_speed=np.zeros(n, np.float32),
-                overflow=np.zeros(n, bool), slip=np.zeros(n, np.float32))
+                overflow=np.zeros(n, bool), slip=np.zeros(n, np.float32),
+                palm_clearance=np.full(n, 0.05, np.float32), touch_end=np.ones(n, bool))
     base.update({k: np.asarray(v) for k, v in fields.items()})
     return Outcome(**base)
 

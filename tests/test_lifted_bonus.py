@@ -17,8 +17,11 @@ from mjx_gripper.config import ConfigError, load_config
 from mjx_gripper.fitness import DROP, FAIL, HOLD, classify
 from mjx_gripper.reference import reference_worlds
 
+# The bench hands were picked for what they do in the world without the hand's own collisions
+# (docs/physics.md): the test is of the bonus's arithmetic, so it keeps that world.
 CFG = load_config(overrides={"object.shape": "sphere", "object.size": "medium",
-                             "world.num_steps": 1500, "run.backend": "mujoco"})
+                             "world.num_steps": 1500, "run.backend": "mujoco",
+                             "physics.self_contacts": False, "fitness.score_above_palm": True})
 NAMES = ["medium_sphere", "one_block", "empty"]
 BENCH = [3, 12]  # of reference_worlds' 24 bench hands (seed 11)
 CLASSES = [HOLD, FAIL, FAIL, DROP, DROP]

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from mjx_gripper import controller_genes as cg
+from mjx_gripper import self_contacts
 from mjx_gripper.config import load_config
 from mjx_gripper.genome import empty_genome, from_fingers, index, num_blocks, random_population
 from mjx_gripper.io.mjcf_export import hand_mjcf
@@ -49,7 +50,8 @@ def test_export_loads_with_exactly_the_genomes_blocks(shape):
         assert {b for b in bodies if b.startswith("block_")} == expected, label
         assert model.njnt == n + 2, label  # hinges + slide + the object's free joint
         assert model.nu == n + 1, label  # servos + lift
-        assert model.npair == 2 + 2 * n, label  # object-ground/palm + block-object/ground
+        # object-ground/palm + block-object/ground + the hand's own pairs of its blocks
+        assert model.npair == 2 + 2 * n + len(self_contacts.pairs(cfg, active)), label
         assert model.nsensor == 0
 
 
@@ -125,14 +127,17 @@ def test_exported_hand_simulates():
     assert data.qpos[model.jnt_qposadr[hinge]] > np.deg2rad(-45.0) + 0.5  # it closed
 
 
-def test_finger_finger_pairs_of_deleted_blocks_go_too():
-    cfg = load_config(overrides={"physics.finger_finger_contacts": True})
+def test_self_contact_pairs_of_deleted_blocks_go_too():
+    cfg = load_config()
     model = mujoco.MjModel.from_xml_string(hand_mjcf(cfg, MIXED))
-    # MIXED has fingers at slots 0, 2, 3: neighbours (2, 3) have 1 x 2 block pairs
-    finger_pairs = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_PAIR, i)
-                    for i in range(model.npair)]
-    assert sorted(p for p in finger_pairs if p.startswith("finger_")) == [
-        "finger_2_0_3_0", "finger_2_0_3_1"]
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_PAIR, i) for i in range(model.npair)]
+    own = sorted(p for p in names if p.startswith(("block_block_", "block_palm_")))
+    # MIXED has fingers of 3, 1 and 2 blocks at slots 0, 2, 3: the depth-1 blocks against the
+    # palm (a depth-2 block never reaches it), and every pair of blocks of two fingers
+    assert own == sorted(["block_palm_0_1", "block_palm_3_1"]
+                         + [f"block_block_0_{d}_2_0" for d in range(3)]
+                         + [f"block_block_0_{d}_3_{e}" for d in range(3) for e in range(2)]
+                         + [f"block_block_2_0_3_{e}" for e in range(2)])
 
 
 def test_a_batch_is_refused():

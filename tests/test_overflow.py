@@ -32,7 +32,8 @@ def outcomes(fitness, unstable, overflow) -> Outcome:
     return Outcome(fitness=fitness, max_height=z, final_height=z, touched=b, touch_time=z - 1,
                    lift_time=z - 1, ground_contact_end=b, final_distance=z,
                    unstable=np.asarray(unstable, bool), max_speed=z,
-                   overflow=np.asarray(overflow, bool), slip=z)
+                   overflow=np.asarray(overflow, bool), slip=z, palm_clearance=z + 0.05,
+                   touch_end=~b)
 
 
 # ------------------------------------------------------------------ the rule, no simulation

@@ -305,7 +305,8 @@ def synthetic_outcome(held, slip):
                    touch_time=np.zeros(n), lift_time=np.zeros(n),
                    ground_contact_end=~held, final_distance=np.zeros(n),
                    unstable=np.zeros(n, bool), max_speed=np.zeros(n),
-                   overflow=np.zeros(n, bool), slip=np.asarray(slip, np.float32))
+                   overflow=np.zeros(n, bool), slip=np.asarray(slip, np.float32),
+                   palm_clearance=np.full(n, 0.05, np.float32), touch_end=np.ones(n, bool))
 
 
 def test_pull_tables_largest_k_held_from_synthetic_outcomes():

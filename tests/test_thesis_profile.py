@@ -59,7 +59,7 @@ def sliding_speed(cfg, force: float, steps: int) -> tuple[float, int]:
     return float(d.qvel[idx.object_dof]), int(d.ncon)
 
 
-@pytest.mark.parametrize("timestep", [0.0009, 0.0018])
+@pytest.mark.parametrize("timestep", [0.00045, 0.0009])  # 1.8 ms is refused (test_self_contacts)
 def test_creep_speed_is_slip_times_force(timestep):
     """ODE's force-dependent slip: each of the n contacts slides at slip x its share of the
     tangential load, whatever the timestep. Damping off, the box reaches slip x F / n with the

@@ -256,11 +256,10 @@ class MujocoC(Backend):
                     for j in range(n_sub):
                         ep = episode.test_step(np, ep, out_state[:, j, qs], idx)
                 else:
-                    z, dist, on_ground = episode.measure(np, out_state[:, :, qs],
-                                                         sv.half[:, None, :], cfg, idx)
+                    seen = episode.measure(np, out_state[:, :, qs], sv.half[:, None, :], cfg,
+                                           idx)
                     for j in range(n_sub):
-                        ep = episode.score_step(np, ep, z[:, j], dist[:, j], on_ground[:, j],
-                                                cfg)
+                        ep = episode.score_step(np, ep, *(x[:, j] for x in seen), cfg)
                 overflow, reset = warned_worlds(state[:, 0], out_state[:, -1, 0], n_sub,
                                                 m.opt.timestep)
                 fresh = ~ep.unstable  # an unstable world restarts from its start, time 0

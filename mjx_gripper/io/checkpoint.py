@@ -35,7 +35,10 @@ STATE_FILE = "state.npz"
 INFO_FILE = "state.json"
 FORMAT_VERSION = 1
 # Outcome fields newer than format 1's first checkpoints, and what an older one reads them as
-ADDED_OUTCOME_FIELDS = {"overflow": False, "slip": np.float32(0.0)}
+ADDED_OUTCOME_FIELDS = {"overflow": False, "slip": np.float32(0.0),
+                        # not recorded before the riding rule (fitness.classify): an older
+                        # checkpoint's samples are judged as they were when it was written
+                        "palm_clearance": np.float32(np.inf), "touch_end": True}
 # What reading a damaged npz or sidecar raises (zip, npy header, missing array, JSON, I/O).
 _DAMAGE = (OSError, ValueError, KeyError, EOFError, TypeError, zipfile.BadZipFile)
 
