@@ -24,7 +24,8 @@ a genome only changes:
 
 An inactive block is parked: 1 mm cube (its geom `PARK_DROP` below its hinge, its mass on
 it), mass 1e-9 kg, inertia 1e-12, no actuator force, contacts disabled. With the hinge armature
-it keeps, it neither touches anything nor changes the active blocks' dynamics (tests/test_inertness.py measures it).
+it keeps, it neither touches anything nor changes the active blocks' dynamics
+(tests/test_inertness.py measures it).
 
 `hand_fields` is written against an array module `xp`, so the MuJoCo C backend builds its
 per-hand `MjModel`s from exactly the same numbers.
