@@ -59,7 +59,7 @@ from matplotlib.ticker import MaxNLocator
 from . import controller_genes as cg
 from .config import SHAPES, SIZES, Config
 from .controller import stall_caps
-from .fitness import CLASS_NAMES
+from .fitness import CLASS_NAMES, HOLD
 from .genome import Genome, describe, num_blocks, stack
 from .grasp_tests import DIRECTION_NAMES, largest_held, survived
 from .io import atomic
@@ -74,8 +74,9 @@ from .judging import (
     THESIS_OBJECT_SUCCESS,
     category_breakdown,
     judge,
+    riding_census,
 )
-from .samples import training_samples
+from .samples import Samples, training_samples, with_noise
 from .scenario_plots import SHAPE_NAMES
 from .scenarios import Evaluators, load_run, world_key
 from .tables import read_csv, write_csv
@@ -91,9 +92,13 @@ FIGURES = ("fitness_curves.png", "success_breakdown.png", "blocks_by_size.png",
 REPORT_PULLS = (1.0, 3.0)  # x the object's weight: report.md's pull columns (module doc)
 PULL_FIELDS = ("pull_k", *(f"pull_k_{d}" for d in DIRECTION_NAMES),
                *(f"pull_{k:g}x" for k in REPORT_PULLS))
+ROBUST_REPLICAS, ROBUST_NEED = 10, 8  # a held sample is robust if held in 8 of 10 noisy trials
+ROBUST_STREAM = 0x524F4255  # ours: "ROBU", the robust-hold trials' noise stream per seed
+ROBUST_FIELDS = ("robust", "robust_share")
 HAND_FIELDS = ("shape", "size", "seed", "generations", "num_blocks", "hand", "fitness",
                "judged_fitness", "category", "credit", "success_rate", "drop_rate", "fail_rate",
-               "outcomes", *PULL_FIELDS, "num_steps", "population", "run_dir")
+               "riding", "outcomes", *ROBUST_FIELDS, *PULL_FIELDS, "num_steps", "population",
+               "run_dir")
 
 
 @dataclasses.dataclass
@@ -159,7 +164,8 @@ def judge_runs(runs: Sequence[Run], evaluators: Evaluators) -> list[dict[str, An
                 "judged_fitness": float(ev.fitness[k]), "category": str(j.category[k]),
                 "credit": float(j.credit[k]), "success_rate": float(j.success_rate[k]),
                 "drop_rate": float(j.drop_rate[k]), "fail_rate": float(j.fail_rate[k]),
-                "outcomes": "/".join(names), "num_steps": r.cfg.world.num_steps,
+                "riding": riding_census(j.classes[k]), "outcomes": "/".join(names),
+                "num_steps": r.cfg.world.num_steps,
                 "population": r.cfg.ga.population_size, "run_dir": str(r.path),
                 "samples": [{"shape": r.shape, "size": r.size, "seed": r.seed,
                              "angle_deg": float(a), "outcome": n,
@@ -169,6 +175,43 @@ def judge_runs(runs: Sequence[Run], evaluators: Evaluators) -> list[dict[str, An
                             for s, (a, n) in enumerate(zip(angles, names, strict=True))],
             }
     return rows  # type: ignore[return-value]
+
+
+def robust_runs(runs: Sequence[Run], hands: Sequence[dict[str, Any]], evaluators: Evaluators,
+                progress: Callable[[str], None] = print) -> int:
+    """Whether each hand held in all its training samples also holds under the thesis's trial
+    noise (1 deg about x, none for the sphere; 1 mm): ROBUST_REPLICAS noisy trials of every
+    training sample, drawn per seed from ROBUST_STREAM; a sample is robust where it is held in
+    at least ROBUST_NEED of them, a hand where every sample is. Fills `robust` (bool) and
+    `robust_share` (the share of its noisy trials held) in place, empty for other hands; one
+    batched evaluation per object world. Returns the number of worlds simulated."""
+    by_world: dict[Config, list[int]] = {}
+    for i, (r, h) in enumerate(zip(runs, hands, strict=True)):
+        h.update(dict.fromkeys(ROBUST_FIELDS, ""))
+        if h["category"] == ALL:
+            by_world.setdefault(world_key(r.cfg), []).append(i)
+    total = 0
+    for world, members in by_world.items():
+        start = time.perf_counter()
+        base = training_samples(world)
+        s, k = base.num_samples, ROBUST_REPLICAS
+        held = np.zeros((len(members), s, k), bool)
+        for m, i in enumerate(members):  # each seed its own noise: a hand evaluated alone
+            rng = np.random.default_rng(np.random.SeedSequence([runs[i].seed, ROBUST_STREAM]))
+            rep = Samples(np.repeat(base.angle, k), np.repeat(base.offset, k, axis=0),
+                          np.repeat(base.scale, k))
+            noisy = with_noise(rep, rng, rotate=world.object.shape != "sphere")
+            ev = evaluators.get(world).evaluate(stack([runs[i].genome]), noisy)
+            held[m] = (judge(ev.outcome, world).classes[0] == HOLD).reshape(s, k)
+        for m, i in enumerate(members):
+            hands[i]["robust"] = bool((held[m].sum(-1) >= ROBUST_NEED).all())
+            hands[i]["robust_share"] = float(held[m].mean())
+        worlds = len(members) * s * k
+        total += worlds
+        progress(f"robust holds {world.object.size} {world.object.shape}: {len(members)} "
+                 f"held hand(s) x {s} sample(s) x {k} noisy trials = {worlds} worlds "
+                 f"({time.perf_counter() - start:.1f} s)")
+    return total
 
 
 def pull_levels(cfg: Config) -> np.ndarray:
@@ -630,14 +673,23 @@ def report_markdown(sweep_dir: Path, runs: Sequence[Run], hands: Sequence[dict[s
     lines += ["", "## Success per object: share of its hands held in all samples", "",
               "(The thesis's 82% / 15% / 3% / 0% of the 28% of hands held in all samples are "
               "28, 5, 1 and 0 of each object's 30 hands.)", "",
-              f"| object | hands | ours | thesis | {pulls} |",
-              "|---|---|---|---|" + "---|" * len(REPORT_PULLS)]
+              f"| object | hands | ours | held and robust | thesis | {pulls} | riding samples |",
+              "|---|---|---|---|---|" + "---|" * len(REPORT_PULLS) + "---|"]
     for shape in SHAPES:
         sel = [h for h in hands if h["shape"] == shape]
         ours = _count(sel, ALL) if sel else "no runs"
-        lines.append(f"| {SHAPE_NAMES[shape]} | {len(sel)} | {ours} | "
+        robust = (f"{sum(h.get('robust') is True for h in sel)} of {len(sel)}" if sel else "-")
+        riding = sum(int(h.get("riding") or 0) for h in sel) if sel else "-"
+        lines.append(f"| {SHAPE_NAMES[shape]} | {len(sel)} | {ours} | {robust} | "
                      f"{_pct(THESIS_OBJECT_SUCCESS[shape])} | "
-                     + " | ".join(_pull_cell(sel, k) for k in REPORT_PULLS) + " |")
+                     + " | ".join(_pull_cell(sel, k) for k in REPORT_PULLS) + f" | {riding} |")
+    lines += ["", f"Held and robust (ours): of the object's hands held in all samples, those "
+              f"that hold each training sample in at least {ROBUST_NEED} of "
+              f"{ROBUST_REPLICAS} trials with the thesis's noise (1 deg about x, none for the "
+              "sphere; 1 mm); `hands.csv`'s `robust_share` is the share of those trials held. "
+              "Riding samples (ours): samples 'held' with the object's centre not below the "
+              "palm's underside, or touched by no block at the end: no credit, counted here so "
+              "that a loophole shows (docs/physics.md, \"The hand's own collisions\")."]
     pulled = any(h.get("pull_k", "") != "" for h in hands)
     lines += ["", "The pull columns (ours, no thesis number): of the object's hands held in all "
               "samples, the share that also survive a pull of 1 x and 3 x the object's weight. "
@@ -723,6 +775,7 @@ def write_report(sweep_dir: str | Path, backend: str | None = None,
     evaluators = Evaluators(backend) if own else evaluators
     try:
         hands = judge_runs(runs, evaluators)
+        robust_runs(runs, hands, evaluators, progress)
         if pull:
             pull_runs(runs, hands, evaluators, progress)
         else:

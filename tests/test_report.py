@@ -67,10 +67,10 @@ def test_report_has_figures_tables_and_thesis_numbers(sweep):
     text = result.report.read_text()
     for number in ("28%", "39%", "33%", "93%", "17%", "3%"):
         assert f"| {number} |" in text, number
-    assert "| cylinder | 0 | no runs | 0% | - | - |" in text
+    assert "| cylinder | 0 | no runs | - | 0% | - | - | - |" in text
     assert "smaller budget than the thesis" in text
-    assert ("| object | hands | ours | thesis | held, also survive 1 x pull | held, also "
-            "survive 3 x pull |") in text
+    assert ("| object | hands | ours | held and robust | thesis | held, also survive 1 x pull "
+            "| held, also survive 3 x pull | riding samples |") in text
     assert "survives k when, in every training sample" in text  # "survive", said precisely
     hands = read_csv(out / "hands.csv")
     assert {"pull_k", "pull_k_up", "pull_k_-y", "pull_1x", "pull_3x"} <= set(hands[0])
@@ -271,21 +271,28 @@ def test_report_pulls_the_hands_held_in_all_samples(tmp_path):
     path = write_report(tmp_path, backend="mujoco", progress=lines.append)
     assert any("1 held hand(s) x 1 sample(s) x 6 directions x 2 levels = 12 worlds" in line
                for line in lines)
+    assert any("1 held hand(s) x 1 sample(s) x 10 noisy trials = 10 worlds" in line
+               for line in lines)
     held, never = read_csv(tmp_path / "hands.csv")
     assert held["category"] == "all" and never["category"] == "none"
+    # the robust-hold trials: the held hand's share of 10 noisy trials held, decided at 8
+    assert held["robust"] is (held["robust_share"] >= 0.8) and held["robust_share"] > 0
+    assert never["robust"] == "" and held["riding"] == never["riding"] == 0
     assert held["pull_1x"] is True and held["pull_k"] >= 1.0
     assert held["pull_k"] == min(held[f"pull_k_{d}"] for d in ("up", "down", "+x", "-x",
                                                                 "+y", "-y"))
     assert never["pull_k"] == "" and never["pull_1x"] == ""  # not held: not pulled
     text = path.read_text()
     three = "100% (1/1)" if held["pull_3x"] else "0% (0/1)"
-    assert f"| sphere | 2 | 50% (1/2) | 93% | 100% (1/1) | {three} |" in text
+    robust = "1 of 2" if held["robust"] else "0 of 2"
+    assert f"| sphere | 2 | 50% (1/2) | {robust} | 93% | 100% (1/1) | {three} | 0 |" in text
     assert "![pull_survival.png](pull_survival.png)" in text
     assert is_png(tmp_path / "pull_survival.png")
     write_report(tmp_path, backend="mujoco", progress=lambda _: None, pull=False)
     assert not (tmp_path / "pull_survival.png").exists()
     assert read_csv(tmp_path / "hands.csv")[0]["pull_k"] == ""
-    assert "| sphere | 2 | 50% (1/2) | 93% | - | - |" in (tmp_path / "report.md").read_text()
+    assert (f"| sphere | 2 | 50% (1/2) | {robust} | 93% | - | - | 0 |"
+            in (tmp_path / "report.md").read_text())
 
 
 def test_robustness_cells_of_the_grasp_tests():
