@@ -23,6 +23,7 @@ The top-level report's numbers come from each profile's hands.csv and hand_sampl
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import re
 import time
@@ -54,6 +55,7 @@ from .judging import (
     THESIS_OBJECT_SUCCESS,
 )
 from .sweep import run_status, run_worlds, seed_list, sweep_configs
+from .types import N_SLOTS
 
 DEFAULT_PROFILES = ("default", "thesis")
 DEFAULT_OUT = "runs/reproduce"
@@ -376,9 +378,36 @@ class Homogeneity:
     modal_seeds: int  # seeds whose best hand has a modal block count
 
 
+def rotated(pos: frozenset[tuple[int, int]], r: int) -> frozenset[tuple[int, int]]:
+    """Positions turned by r slots (72 deg x r) about the palm's axis."""
+    return frozenset(((s + r) % N_SLOTS, d) for s, d in pos)
+
+
+def aligned(sets: Sequence[frozenset]) -> list[frozenset]:
+    """The hands' positions, each turned by the palm's rotation that makes the most positions
+    shared by all of them over the fewest used (the first hand fixed): every combination of
+    turns for up to 7 hands, else each hand turned to match the first best."""
+    sets = list(sets)
+    if len(sets) < 2:
+        return sets
+
+    def score(group):
+        return (len(frozenset.intersection(*group)) / max(len(frozenset().union(*group)), 1),
+                len(frozenset.intersection(*group)))
+
+    if len(sets) <= 7:
+        best = max(itertools.product(range(N_SLOTS), repeat=len(sets) - 1),
+                   key=lambda turns: score([sets[0]] + [rotated(p, r) for p, r in
+                                                        zip(sets[1:], turns, strict=True)]))
+        return [sets[0]] + [rotated(p, r) for p, r in zip(sets[1:], best, strict=True)]
+    return [sets[0]] + [max((rotated(p, r) for r in range(N_SLOTS)),
+                            key=lambda q: score([sets[0], q])) for p in sets[1:]]
+
+
 def homogeneity(hands: Sequence[dict[str, Any]]) -> Homogeneity:
-    """Shared positions and modal block count of one object and size's best hands."""
-    sets = [positions(h["hand"]) for h in hands]
+    """Shared positions (up to the palm's 5-fold rotation: `aligned`) and modal block count of
+    one object and size's best hands."""
+    sets = aligned([positions(h["hand"]) for h in hands])
     shared = frozenset.intersection(*sets) if sets else frozenset()
     used = frozenset().union(*sets)
     counts = Counter(int(h["num_blocks"]) for h in hands)
@@ -807,9 +836,10 @@ def comparison_markdown(out_dir: Path, profiles: Sequence[dict[str, Any]],
               "The thesis: \"at least 50% of the positions used are shared across all seeds\" "
               "and \"a tendency across all seeds for the best hands to use the same number of "
               "blocks\". Per object and size, over the best hands of its seeds:", "",
-              "- **shared positions** = the positions (palm slot 0-4 x depth 0-2, as stored: "
-              "no rotation of the palm is matched) holding a block in *every* seed's best hand, "
-              "divided by the positions holding a block in *any* of them;",
+              "- **shared positions** = the positions (palm slot 0-4 x depth 0-2, each hand "
+              "turned by the palm's 72 deg rotation that matches the others best: a hand and "
+              "its turn are one design) holding a block in *every* seed's best hand, divided by "
+              "the positions holding a block in *any* of them;",
               "- **modal count** = the share of seeds whose best hand has the most common "
               "number of blocks (that number in brackets; several if tied).", "",
               "With one seed both are 100% by definition and are left out (-).", "",

@@ -9,12 +9,19 @@ A *sample* is one object pose (a rotation about world x) that every hand is test
 
 from typing import Any
 
-import jax
-
 N_SLOTS = 5  # attachment points on the palm rim, 72 deg apart
 MAX_DEPTH = 3  # blocks per finger at most
 N_BLOCKS = N_SLOTS * MAX_DEPTH
 
-Key = jax.Array  # a jax.random key
-Fitness = jax.Array  # float32[...]; higher is better
 Metrics = dict[str, Any]
+_JAX_ALIASES = ("Key", "Fitness")  # Key: a jax.random key; Fitness: float32[...], higher is better
+
+
+def __getattr__(name: str):
+    """Key and Fitness are `jax.Array`, imported on first use: the constants above stay
+    importable without jax (the command line's early checks)."""
+    if name in _JAX_ALIASES:
+        import jax
+
+        return jax.Array
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import itertools
 import json
 import os
 import shutil
@@ -94,8 +95,8 @@ def expected(pdir: Path) -> dict[str, dict]:
     samples = read_csv(pdir / "hand_samples.csv")
     out: dict[str, dict] = {"category": {}, "object": {}, "never": {}, "angle": {},
                             "blocks": {}, "shared": {}, "modal": {}}
-    for cat, label in (("all", "held in all samples"), ("some", "lifted in some samples"),
-                       ("none", "never lifted")):
+    for cat, label in (("all", "held in all samples"), ("some", "lifted in 2+ samples"),
+                       ("none", "lifted in under 2 samples")):
         out["category"][label] = cell(sum(h["category"] == cat for h in hands), len(hands))
     never = [h for h in hands if h["category"] == "none"]
     for shape in ("sphere", "capsule"):
@@ -107,6 +108,11 @@ def expected(pdir: Path) -> dict[str, dict]:
         blocks = [h["num_blocks"] for h in mine]
         out["blocks"][NAMES[shape]] = f"{np.mean(blocks):.1f} ({min(blocks)}-{max(blocks)})"
         sets = [fingers_positions(Path(h["run_dir"])) for h in mine]
+        turn = lambda pos, r: {((s + r) % 5, d) for s, d in pos}  # noqa: E731
+        best = max(itertools.product(range(5), repeat=len(sets) - 1), key=lambda rs: (
+            len(set.intersection(sets[0], *map(turn, sets[1:], rs)))
+            / len(set.union(sets[0], *map(turn, sets[1:], rs)))))
+        sets = [sets[0], *map(turn, sets[1:], best)]
         shared, used = set.intersection(*sets), set.union(*sets)
         out["shared"][NAMES[shape]] = cell(len(shared), len(used))
         counts = Counter(blocks)
@@ -348,8 +354,10 @@ def test_profile_numbers_on_known_rows():
     assert num.angle_held == {0.0: (2, 4), 45.0: (1, 4), 90.0: (1, 4), 135.0: (2, 4)}
     assert num.angle_credit[0.0] == pytest.approx((1 + 0 + 1 + 0.5) / 4)
     assert num.blocks[("capsule", "medium")] == [3, 3, 3]
-    # capsule: {(0,0),(0,1),(0,2)}, {(0,0),(0,1),(2,0)}, {(4,0),(4,1),(4,2)}: none shared of 7
-    assert num.homogeneity[("capsule", "medium")] == Homogeneity(3, 0, 7, (3,), 3)
+    # capsule: {(0,0),(0,1),(0,2)}, {(0,0),(0,1),(2,0)}, {(4,0),(4,1),(4,2)}: as stored none
+    # shared of 7; up to the palm's rotation the third is the first turned by one slot, so
+    # (0,0) and (0,1) are shared of the 4 used
+    assert num.homogeneity[("capsule", "medium")] == Homogeneity(3, 2, 4, (3,), 3)
     # sphere medium: 5 shared of 6 used; counts 5 and 6 tie
     assert num.homogeneity[("sphere", "medium")] == Homogeneity(2, 5, 6, (5, 6), 1)
     assert homogeneity([hand("box", "small", 0, "all", [1, 0, 0, 0, 0])]) == Homogeneity(
