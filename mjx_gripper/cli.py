@@ -570,7 +570,8 @@ def add_reproduce_arguments(p: argparse.ArgumentParser) -> None:
                         "profile's)")
     p.add_argument("--fast", default="configs/fast.toml", metavar="PATH",
                    help="TOML whose keys override every profile first (default "
-                        "configs/fast.toml: twice the thesis's timestep)")
+                        "configs/fast.toml: twice the thesis's timestep; never "
+                        "for a profile of ODE's contacts, physics.contact_model = ode_slip)")
     p.add_argument("--no-fast", dest="fast", action="store_const", const=None,
                    help="keep each profile's own timestep (the thesis's in default.toml)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",

@@ -429,6 +429,8 @@ class Numbers:
     hands: int
     categories: dict[str, tuple[int, int]]  # category -> (hands, all hands)
     object_all: dict[str, tuple[int, int]]  # shape -> (held in all, its hands)
+    object_robust: dict[str, tuple[int, int]]  # shape -> (held in all and robust, its hands)
+    object_riding: dict[str, tuple[int, int]]  # shape -> (riding samples, its samples)
     object_none: dict[str, tuple[int, int]]  # shape -> (never lifted, its hands)
     never_share: dict[str, tuple[int, int]]  # shape -> (its never-lifted hands, all never)
     size_all: dict[str, tuple[int, int]]  # size -> (held in all, hands), every object
@@ -464,6 +466,11 @@ def profile_numbers(hands: Sequence[dict[str, Any]], samples: Sequence[dict[str,
         hands=n,
         categories={c: count(hands, c) for c in CATEGORIES},
         object_all={s: count([h for h in hands if h["shape"] == s], ALL) for s in shapes},
+        object_robust={s: _frac(sum(h.get("robust") is True for h in hands if h["shape"] == s),
+                                sum(h["shape"] == s for h in hands)) for s in shapes},
+        object_riding={s: _frac(sum(x["outcome"] == "riding" for x in samples
+                                    if x["shape"] == s),
+                                sum(x["shape"] == s for x in samples)) for s in shapes},
         object_none={s: count([h for h in hands if h["shape"] == s], NONE) for s in shapes},
         never_share={s: _frac(sum(h["shape"] == s for h in never), len(never))
                      for s in shapes},
@@ -722,8 +729,9 @@ def comparison_markdown(out_dir: Path, profiles: Sequence[dict[str, Any]],
     # ---- categories
     lines += ["## Hands held in all / lifted in some / never lifted (thesis fig. 4.2)", "",
               "Each profile's best hands judged on their training samples, no noise, in their "
-              "own world (report.py): hold, drop (lifted, then lost) or fail (never lifted) per "
-              "sample.", "",
+              "own world (report.py): hold, drop (lifted, then lost), riding (no credit) or "
+              "fail (never lifted) per sample; 'lifted in 2+ samples' as the thesis's section "
+              "4.1 counts it (at least two of the four).", "",
               "| category | thesis (120 hands) " + head, "|---|---|" + sep]
     for cat in (ALL, SOME, NONE):
         lines.append(f"| {CATEGORY_LABELS[cat]} | {_pct(THESIS_CATEGORIES[cat])} | "
@@ -737,6 +745,21 @@ def comparison_markdown(out_dir: Path, profiles: Sequence[dict[str, Any]],
     for shape in THESIS_ORDER:
         lines.append(f"| {SHAPE_NAMES[shape]} | {_pct(THESIS_OBJECT_SUCCESS[shape])} | "
                      + " | ".join(_cell(numbers[n].object_all.get(shape)) for n in names)
+                     + " |")
+    lines += ["", "Of those, held and robust (ours): every training sample also held in at least "
+              "8 of 10 trials with the thesis's noise (1 deg, 1 mm; report.py's robust_runs):",
+              "", "| object " + head, "|---|" + sep]
+    for shape in THESIS_ORDER:
+        lines.append(f"| {SHAPE_NAMES[shape]} | "
+                     + " | ".join(_cell(numbers[n].object_robust.get(shape)) for n in names)
+                     + " |")
+    lines += ["", "Riding samples (ours): 'held' with the object's centre not below the palm's "
+              "underside, or touched by no block at the end; no credit (docs/physics.md, "
+              "\"The hand's own collisions\"). Share of each object's training samples:", "",
+              "| object " + head, "|---|" + sep]
+    for shape in THESIS_ORDER:
+        lines.append(f"| {SHAPE_NAMES[shape]} | "
+                     + " | ".join(_cell(numbers[n].object_riding.get(shape)) for n in names)
                      + " |")
     lines += ["", "The thesis's order, spheres > capsules > rectangles > cylinders:"]
     for n in names:
