@@ -11,8 +11,7 @@ Inside a world: an outer `lax.scan` over control periods takes the script's deci
 on traced values. A world whose state goes non-finite or runs away is flagged `unstable`, reset
 to its start so the solver stays cheap, and scored `fitness.unstable_fitness`. So is a world that
 overflowed (`episode.py`, 'Overflow'): where the backend reports it (`EngineFlagsFn`: Warp's
-overflow bitmask), after every physics step; MJX's JAX backend passes none, since its fixed
-contact slots cannot overflow.
+overflow bitmask; MJX's cap on kept contacts, backends/mjx.py), after every physics step.
 
 An evolved controller (`controller.kind = "evolved"`) comes with each world's genes
 (`Worlds.controller`) and sets, each control period, every hinge servo's velocity target and its
@@ -103,8 +102,9 @@ def make_rollout(cfg: Config, m: mjx.Model, idx: SceneIndex, qpos_init: np.ndarr
       unroll: physics steps per iteration of the inner loop over a control period's steps
         (`lax.scan`'s unroll; benchmarks/NOTES.md section 14).
       engine_flags: what the engine reports after each physics step (overflow, iteration cap;
-        `episode.engine_flags`); None where it reports nothing (MJX's JAX backend: fixed contact
-        slots, nothing to overflow; its solver keeps no iteration count).
+        `episode.engine_flags`); None where it reports nothing (MJX's JAX backend without a cap
+        on kept contacts: fixed contact slots, nothing to overflow; its solver keeps no
+        iteration count).
     The returned function's `d_init` is the Data template each world starts from (None:
     `mjx.make_data` of its model).
     """
