@@ -138,7 +138,7 @@ bench: $(VENV)/.installed
 
 # ---- the thesis's table side by side (mjx_gripper/reproduce.py; README.md "More commands")
 #   make reproduce            profiles default + thesis (configs/<name>.toml): 4 objects x 3
-#                             sizes x 3 seeds, 30 hands x 20 generations, configs/fast.toml's
+#                             sizes x 3 seeds, 30 hands x 20 generations, the thesis's 0.9 ms
 #                             timestep, into runs/reproduce/<profile>/ + runs/reproduce/report.md
 #   make reproduce PROFILES="default fixed-gap=configs/default.toml:world.gap_rule=fixed"
 #   make reproduce REPRO_ARGS=--report-only          rebuild the reports, evolve nothing

@@ -13,7 +13,9 @@ import dataclasses
 import errno
 import io
 import math
+import shlex
 import sys
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -34,6 +36,8 @@ from mjx_gripper.config import (
 
 EXIT_USAGE = 2
 EXIT_FAULT = 1  # a file could not be read or written (fault_line)
+EXIT_NOT_FINISHED = 75  # --time-limit ended the work before its end (sysexits' EX_TEMPFAIL:
+# "try again later"): everything is checkpointed and the printed command continues it
 THESIS_POPULATION, THESIS_GENERATIONS, THESIS_STEPS = 100, 250, 4000
 
 
@@ -173,6 +177,46 @@ def finite_float(text: str) -> float:
     return value
 
 
+def seconds_arg(text: str) -> float:
+    """An argparse type: a positive, finite number of seconds."""
+    value = finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{show(text)}: expected a positive number of seconds")
+    return value
+
+
+def add_time_limit(p: argparse.ArgumentParser) -> None:
+    """`--time-limit SECONDS` (evolve, sweep, reproduce)."""
+    p.add_argument("--time-limit", type=seconds_arg, metavar="SECONDS",
+                   help="stop at the last generation that fits in this wall time from the "
+                        "command's start (a generation starts only if one as long as the last "
+                        "would end in time), checkpoint, print the command that continues, and "
+                        f"exit with status {EXIT_NOT_FINISHED} (not finished); for slices of a "
+                        "long job under a scheduler's time limit")
+
+
+def deadline_of(args: argparse.Namespace, started: float):
+    """The command's runner.Deadline, `started` (time.monotonic()) + --time-limit (None
+    without one)."""
+    from mjx_gripper.runner import Deadline
+
+    limit = getattr(args, "time_limit", None)
+    return None if limit is None else Deadline(started + limit)
+
+
+def same_command(args: argparse.Namespace) -> str:
+    """This command line as typed, to run again (a sweep or a reproduction continues so)."""
+    return shlex.join(["mjx-gripper", *args.argv])
+
+
+def not_finished(error, command: str) -> int:
+    """Reports a time limit's end (runner.TimeLimitError) with the command that continues;
+    returns EXIT_NOT_FINISHED."""
+    say(f"{error}")
+    say(f"not finished; continue with: {command}")
+    return EXIT_NOT_FINISHED
+
+
 def path_arg(text: str) -> str:
     """An argparse type: a path, which no operating system lets hold a NUL character."""
     if "\0" in text:
@@ -215,6 +259,7 @@ def add_evolve_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resume", action="store_true",
                    help="continue the run in the run directory from its checkpoint (more "
                         "--generations extend a finished run)")
+    add_time_limit(p)
 
 
 def evolve_config(args: argparse.Namespace) -> tuple[Config, Path]:
@@ -250,6 +295,7 @@ def thesis_scale_hint(cfg: Config) -> str | None:
 def evolve_command(args: argparse.Namespace) -> int:
     """`mjx-gripper evolve`: the GA on one object/size/seed, into a run directory."""
     prog = "mjx-gripper evolve"
+    started = time.monotonic()
     try:
         cfg, run_dir = evolve_config(args)
     except (ConfigError, UsageError) as e:
@@ -292,7 +338,10 @@ def evolve_command(args: argparse.Namespace) -> int:
         say(hint)
     try:
         state, run_dir = runner.run(cfg, run_dir, resume=args.resume, progress=say,
-                                    evaluator=evaluator)
+                                    evaluator=evaluator, deadline=deadline_of(args, started))
+    except runner.TimeLimitError as e:
+        limit = f" --time-limit {args.time_limit:g}"
+        return not_finished(e, f"mjx-gripper evolve --run-dir {run_dir} --resume{limit}")
     except RunDirError as e:
         return fail(prog, str(e))
     except OSError as e:  # the last checkpoint is intact (writes are atomic: io/atomic.py)
@@ -447,6 +496,7 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-report", dest="report", action="store_false",
                    help="evolve only; write the report later with `mjx-gripper report --sweep "
                         "DIR`")
+    add_time_limit(p)
 
 
 @command("sweep", "evolve every object x size x seed into one sweep directory, then report",
@@ -456,6 +506,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     from mjx_gripper.sweep import DEFAULT_BUDGET, THESIS_BUDGET, seed_list, sweep_configs
 
     prog = "mjx-gripper sweep"
+    started = time.monotonic()
     overrides: dict[str, Any] = dict(THESIS_BUDGET if args.thesis else DEFAULT_BUDGET)
     for option, field in (("generations", "ga.num_generations"),
                           ("population", "ga.population_size"), ("steps", "world.num_steps")):
@@ -474,6 +525,9 @@ def sweep_command(args: argparse.Namespace) -> int:
             raise UsageError("--address, --gpus-per-task and --cpus-per-task need --engine ray")
         if args.gpus_per_task is not None and not 0 <= args.gpus_per_task <= 64:
             raise UsageError(f"--gpus-per-task {args.gpus_per_task:g}: must be in 0..64")
+        if args.time_limit is not None and (args.engine != "local" or args.workers > 1):
+            raise UsageError("--time-limit is for --engine local with --workers 1 (a "
+                             "scheduler's job per slice)")
         sweep_configs(args.objects, args.sizes, seeds, overrides, Path(args.out), args.backend,
                       args.config)  # validates every run's config before jax loads
     except (ConfigError, UsageError, ValueError) as e:
@@ -482,6 +536,7 @@ def sweep_command(args: argparse.Namespace) -> int:
         import mujoco.mjx  # noqa: F401  (see quiet_imports)
 
         from mjx_gripper.io.run_dir import RunDirError
+        from mjx_gripper.runner import TimeLimitError
         from mjx_gripper.sweep import SweepError, run_sweep
     ray_options = None
     try:
@@ -494,7 +549,9 @@ def sweep_command(args: argparse.Namespace) -> int:
         result = run_sweep(args.objects, args.sizes, seeds, overrides, args.out, args.backend,
                            args.config, robustness_trials=args.robustness, progress=say,
                            workers=args.workers, report=args.report, engine=args.engine,
-                           ray_options=ray_options)
+                           ray_options=ray_options, deadline=deadline_of(args, started))
+    except TimeLimitError as e:
+        return not_finished(e, same_command(args))
     except (SweepError, RunDirError) as e:
         return fail(prog, str(e))
     except KeyboardInterrupt:
@@ -568,12 +625,14 @@ def add_reproduce_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", metavar="N",
                    help="world.num_steps of every run (default: the fast config's, else each "
                         "profile's)")
-    p.add_argument("--fast", default="configs/fast.toml", metavar="PATH",
-                   help="TOML whose keys override every profile first (default "
-                        "configs/fast.toml: twice the thesis's timestep; never "
-                        "for a profile of ODE's contacts, physics.contact_model = ode_slip)")
+    p.add_argument("--fast", default=None, metavar="PATH",
+                   help="TOML whose keys override every profile first, e.g. configs/fast.toml "
+                        "(twice the thesis's timestep, half the time; it changes 11-23%% of the "
+                        "default profile's outcome classes: benchmarks/NOTES.md section 32); "
+                        "never for a profile of ODE's contacts (physics.contact_model = "
+                        "ode_slip); default none: the thesis's 0.9 ms")
     p.add_argument("--no-fast", dest="fast", action="store_const", const=None,
-                   help="keep each profile's own timestep (the thesis's in default.toml)")
+                   help="keep each profile's own timestep (the default)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override any config field of every profile's runs (before each "
                         "profile's own overrides); repeatable")
@@ -582,6 +641,7 @@ def add_reproduce_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int_in(1, MAX_WORKERS), default=1, metavar="N",
                    help="evolve each profile in N processes, one per visible NVIDIA GPU "
                         "(as sweep --workers; default 1)")
+    add_time_limit(p)
     p.add_argument("--report-only", action="store_true",
                    help="evolve nothing: judge the runs already in DIR/<profile>/ again and "
                         "rebuild every report")
@@ -596,7 +656,10 @@ def reproduce_command(args: argparse.Namespace) -> int:
     from mjx_gripper.sweep import seed_list
 
     prog = "mjx-gripper reproduce"
+    started = time.monotonic()
     try:
+        if args.time_limit is not None and args.workers > 1:
+            raise UsageError("--time-limit is for --workers 1 (a scheduler's job per slice)")
         profiles = rp.parse_profiles(args.profiles)
         sets = parse_sets(args.sets)
         if args.report_only:
@@ -622,6 +685,7 @@ def reproduce_command(args: argparse.Namespace) -> int:
         import mujoco.mjx  # noqa: F401  (see quiet_imports)
 
         from mjx_gripper.io.run_dir import RunDirError
+        from mjx_gripper.runner import TimeLimitError
         from mjx_gripper.sweep import SweepError
     try:
         if args.report_only:
@@ -629,7 +693,10 @@ def reproduce_command(args: argparse.Namespace) -> int:
                                     report_only=True, progress=say)
         else:
             path = rp.run_reproduce(profiles, args.objects, args.sizes, seeds, common,
-                                    args.out, args.backend, workers=args.workers, progress=say)
+                                    args.out, args.backend, workers=args.workers, progress=say,
+                                    deadline=deadline_of(args, started))
+    except TimeLimitError as e:
+        return not_finished(e, same_command(args))
     except (SweepError, RunDirError, rp.ProfileError) as e:
         return fail(prog, str(e))
     except KeyboardInterrupt:
@@ -789,6 +856,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Parses the command line and runs the chosen command; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # same_command's words
     if args.command is None:
         parser.print_help(sys.stderr)
         return EXIT_USAGE

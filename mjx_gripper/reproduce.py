@@ -7,9 +7,10 @@ partial ones resumed, so a larger budget can be built up in pieces), judges each
 there (report.write_report: hands.csv, hand_samples.csv, figures, report.md), then writes
 `OUT/report.md`: the thesis's numbers, then one column per profile.
 
-Every run gets, on top of its profile's file: configs/fast.toml's keys (twice the thesis's
-timestep; `fast=None` to leave them out; never for a profile of ODE's contacts, `ode_slip`, which
-keeps the thesis's 0.9 ms: `profile_common`), then the budget (`DEFAULT_BUDGET`: 30 hands x 20
+Every run gets, on top of its profile's file: with `--fast`, configs/fast.toml's keys (twice
+the thesis's timestep: it changes 11-23% of the default profile's outcome classes, so kept
+results run at the thesis's 0.9 ms, the default; never for a profile of ODE's contacts,
+`ode_slip`: `profile_common`), then the budget (`DEFAULT_BUDGET`: 30 hands x 20
 generations), then any common overrides, then the profile's own overrides.
 
 A profile is written `NAME=PATH[:KEY=VALUE,...]` (`parse_profile`), e.g.
@@ -183,10 +184,11 @@ def toml_overrides(path: str | Path) -> dict[str, Any]:
     return out
 
 
-def common_overrides(fast: str | Path | None = FAST_CONFIG,
+def common_overrides(fast: str | Path | None = None,
                      budget: dict[str, Any] | None = None,
                      sets: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The overrides every profile's runs get: fast.toml's keys, then the budget, then `sets`."""
+    """The overrides every profile's runs get: a fast config's keys (None: none, the thesis's
+    timestep), then the budget, then `sets`."""
     return {**(toml_overrides(fast) if fast is not None else {}),
             **(DEFAULT_BUDGET if budget is None else budget), **(sets or {})}
 
@@ -271,19 +273,23 @@ def run_reproduce(profiles: Sequence[Profile], objects: Sequence[str] = SHAPES,
                   sizes: Sequence[str] = SIZES, seeds: int | Iterable[int] = DEFAULT_SEEDS,
                   common: dict[str, Any] | None = None, out_dir: str | Path = DEFAULT_OUT,
                   backend: str | None = None, workers: int = 1, report_only: bool = False,
-                  progress: Callable[[str], None] = print) -> Path:
+                  progress: Callable[[str], None] = print,
+                  deadline=None) -> Path:
     """Evolves every profile's grid into out_dir/<profile>/, judges it there, and writes
     out_dir/report.md (returned).
 
     Args:
       profiles: the columns (parse_profiles).
       objects, sizes, seeds: the grid of every profile (seeds: N = 0..N-1, or the seeds).
-      common: overrides of every run (common_overrides(); None = fast.toml + DEFAULT_BUDGET).
+      common: overrides of every run (common_overrides(); None = DEFAULT_BUDGET).
       backend: simulator of the evolution and the judging; None = each config's run.backend.
       workers: evolve each profile in this many processes (sweep.run_workers).
       report_only: evolve nothing: judge the runs already in out_dir/<profile>/ again (with
         `backend`, else each run's) and rebuild every report.
       progress: called with progress lines.
+      deadline: a runner.Deadline (sweep.run_sweep): where it stops a profile's runs,
+        runner.TimeLimitError is raised with them checkpointed, before that profile's report
+        and the comparison; the same call continues them.
     """
     from .report import write_report
 
@@ -325,7 +331,7 @@ def run_reproduce(profiles: Sequence[Profile], objects: Sequence[str] = SHAPES,
         start = time.perf_counter()
         run_sweep(objects, sizes, seeds, mine, pdir, backend, p.config,
                   progress=lambda line, name=p.name: progress(f"[{name}] {line}"),
-                  workers=workers)
+                  workers=workers, deadline=deadline)  # a time limit: TimeLimitError
         elapsed = time.perf_counter() - start
         if steps and elapsed > 0:
             rate = steps / elapsed

@@ -42,6 +42,34 @@ from mjx_gripper.types import Metrics
 BATCHED_SECTIONS = ("world", "physics", "controller", "fitness")
 
 
+@dataclasses.dataclass
+class Deadline:
+    """A time limit's end, `at` (a `time.monotonic()` value), shared by every batch of runs of
+    one command: a generation starts only if one as long as the last generation measured (of
+    any batch) would end by then; the command's first generation always runs."""
+
+    at: float
+    last: float | None = None  # s, the last batched generation's wall time
+
+    def allows_another(self) -> bool:
+        return self.last is None or time.monotonic() + self.last <= self.at
+
+
+class TimeLimitError(Exception):
+    """A time limit ended runs before their last generation (`run_many(deadline=)`): each is
+    checkpointed at the last generation it completed and resumes from there, on any machine.
+
+    `unfinished` lists (run directory, generations done, generations asked for) of every run
+    left unfinished; `finished` the run directories that did finish (their final files
+    written)."""
+
+    def __init__(self, unfinished: list[tuple[Path, int, int]], finished: list[Path] = ()):
+        self.unfinished, self.finished = list(unfinished), list(finished)
+        runs = ", ".join(f"{path} at {done}/{total}" for path, done, total in self.unfinished)
+        super().__init__(f"time limit reached: {len(self.unfinished)} run(s) not finished "
+                         f"({runs})")
+
+
 def _duration(seconds: float) -> str:
     seconds = max(0, round(seconds))
     if seconds < 60:
@@ -161,6 +189,18 @@ class RunSession:
         rd.write_best_genome(_best_generation(rows, float(state.best_fitness)),
                              to_dict(state.best), state.best_fitness)
 
+    def generations_done(self) -> int:
+        """Generations completed so far (0 before the first)."""
+        return 0 if self.state is None else self.state.generation + 1
+
+    def checkpoint_now(self) -> None:
+        """Saves the checkpoint of the last completed generation (a slice's end), unless
+        `complete` just saved it."""
+        if self.state is None:
+            return
+        if (self.state.generation + 1) % self.cfg.run.checkpoint_every != 0:
+            checkpoint.save(self.rd.checkpoint_dir, self.state, self.ckpt_info)
+
     def finish(self) -> EvolutionState:
         """The final files: population.npz, the fitness plot, best_hand.xml."""
         rd, cfg, state = self.rd, self.cfg, self.state
@@ -213,9 +253,21 @@ def _check_evaluator(evaluator: Evaluator, cfg: Config, same_size: bool) -> None
                          "controller or fitness config than the run's")
 
 
-def _evolve(sessions: list[RunSession], evaluator: Evaluator) -> None:
-    """Steps every session to its last generation, one batched evaluation per generation."""
+def _evolve(sessions: list[RunSession], evaluator: Evaluator,
+            deadline: Deadline | None = None) -> None:
+    """Steps every session to its last generation, one batched evaluation per generation.
+
+    `deadline`: where it allows no other generation (`Deadline.allows_another`), every
+    unfinished session is checkpointed and TimeLimitError raised."""
     while True:
+        now = time.monotonic()
+        if (deadline is not None and not deadline.allows_another()
+                and any(not s.done for s in sessions)):
+            for s in sessions:
+                s.checkpoint_now()
+            raise TimeLimitError(
+                [(s.rd.path, s.generations_done(), s.num_generations) for s in sessions
+                 if not s.done], [s.rd.path for s in sessions if s.done])
         live = [(s, pop) for s in sessions if (pop := s.pending()) is not None]
         if not live:
             return
@@ -227,12 +279,14 @@ def _evolve(sessions: list[RunSession], evaluator: Evaluator) -> None:
         by_session = {id(s): ev for (s, _), ev in zip(need, evals, strict=True)}
         for session, _ in live:
             session.complete(by_session.get(id(session)))
+        if deadline is not None:
+            deadline.last = time.monotonic() - now
 
 
 def run_many(cfgs: list[Config], run_dirs: list[str | Path] | None = None, resume: bool = False,
              progress: Callable[[str], None] = print, evaluator: Evaluator | None = None,
-             labels: bool = True, stop: Callable[[Metrics], bool] | None = None
-             ) -> list[tuple[EvolutionState, Path]]:
+             labels: bool = True, stop: Callable[[Metrics], bool] | None = None,
+             deadline: Deadline | None = None) -> list[tuple[EvolutionState, Path]]:
     """Evolves several runs (seeds, sizes of one shape) in lock-step, one batched evaluation
     per generation. Each run writes its own run directory, exactly as alone; runs may be at
     different generations when resumed (`resume`: each run with a checkpoint continues from it).
@@ -244,6 +298,9 @@ def run_many(cfgs: list[Config], run_dirs: list[str | Path] | None = None, resum
       evaluator: an Evaluator for cfgs[0]'s world (built, and closed at the end, if None).
       stop: called with each generation's metrics row; a run it returns True for ends there
         (checkpointed, its final files written), as if that were its last generation.
+      deadline: no generation starts that would end after it (`Deadline`); the runs it leaves
+        unfinished are checkpointed, the finished ones get their final files, and
+        TimeLimitError is raised.
     """
     batch_compatible(cfgs)
     rds = [RunDir(p) for p in (run_dirs or [default_run_dir(c) for c in cfgs])]
@@ -266,7 +323,13 @@ def run_many(cfgs: list[Config], run_dirs: list[str | Path] | None = None, resum
             say = progress if not labels else (
                 lambda line, label=label: progress(f"[{label}] {line}"))
             sessions.append(RunSession(cfg, rd, go_on, evaluator, say, stop))
-        _evolve(sessions, evaluator)
+        try:
+            _evolve(sessions, evaluator, deadline)
+        except TimeLimitError:
+            for s in sessions:
+                if s.done:
+                    s.finish()
+            raise
         return [(s.finish(), s.rd.path) for s in sessions]
     finally:
         locks.close()
@@ -276,7 +339,8 @@ def run_many(cfgs: list[Config], run_dirs: list[str | Path] | None = None, resum
 
 def run(cfg: Config, run_dir: str | Path | None = None, resume: bool = False,
         progress: Callable[[str], None] = print, evaluator: Evaluator | None = None,
-        stop: Callable[[Metrics], bool] | None = None) -> tuple[EvolutionState, Path]:
+        stop: Callable[[Metrics], bool] | None = None,
+        deadline: Deadline | None = None) -> tuple[EvolutionState, Path]:
     """Evolves generations 0..num_generations-1 into a run directory; returns (state, run dir).
 
     Args:
@@ -285,12 +349,12 @@ def run(cfg: Config, run_dir: str | Path | None = None, resume: bool = False,
         io.run_dir.RESUMABLE_KEYS, e.g. more generations); an error if there is none.
       progress: called with one line per generation.
       evaluator: an Evaluator for cfg (built, and closed at the end, if None).
-      stop: as run_many's.
+      stop, deadline: as run_many's.
     """
     rd = RunDir(run_dir if run_dir is not None else default_run_dir(cfg))
     check_run_dir(rd, cfg, resume, checkpoint.read_info(rd.checkpoint_dir))
     if evaluator is not None:
         _check_evaluator(evaluator, cfg, same_size=True)
     ((state, path),) = run_many([cfg], [rd.path], resume, progress, evaluator, labels=False,
-                                stop=stop)
+                                stop=stop, deadline=deadline)
     return state, path

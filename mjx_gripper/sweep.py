@@ -206,12 +206,17 @@ def visible_gpus() -> list[str]:
                                             if ln.startswith("GPU "))]
 
 
-def evolve_groups(cfgs: Sequence[Config], evaluators, progress: Callable[[str], None]
-                  ) -> list[SweepRun]:
+def evolve_groups(cfgs: Sequence[Config], evaluators, progress: Callable[[str], None],
+                  deadline=None) -> list[SweepRun]:
     """Evolves every unfinished run of `cfgs`, the runs of one group together (one batched
     evaluation per generation: on a GPU this fills the device that a single population
-    leaves nearly idle); finished runs are skipped."""
+    leaves nearly idle); finished runs are skipped.
+
+    `deadline` (a runner.Deadline, shared by the groups): once a group stops at it, the groups
+    after it are not started, and runner.TimeLimitError lists every run left unfinished (a
+    group not started: at the generations its checkpoint holds)."""
     from . import runner
+    from .io import checkpoint
 
     done: list[SweepRun] = []
     groups: dict[tuple, list[Config]] = {}
@@ -225,17 +230,30 @@ def evolve_groups(cfgs: Sequence[Config], evaluators, progress: Callable[[str], 
             done.append(SweepRun(o.shape, o.size, cfg.run.seed, run_dir, "skipped", None))
             continue
         groups.setdefault(group_key(cfg), []).append(cfg)
+    stopped: runner.TimeLimitError | None = None
     for group in groups.values():
+        if stopped is not None:  # the time limit came: the rest waits for the next slice
+            for c in group:
+                info = checkpoint.read_info(RunDir(default_run_dir(c)).checkpoint_dir) or {}
+                stopped.unfinished.append((default_run_dir(c), info.get("generation", -1) + 1,
+                                           c.ga.num_generations))
+            continue
         statuses = [status[id(c)] for c in group]
         progress(f"evolving {len(group)} run(s) of {group[0].object.shape} together: "
                  + ", ".join(f"{c.object.size} seed {c.run.seed} ({st})"
                              for c, st in zip(group, statuses, strict=True)))
-        results = runner.run_many(group, resume=True, progress=progress,
-                                  evaluator=evaluators.get(group[0]))
+        try:
+            results = runner.run_many(group, resume=True, progress=progress,
+                                      evaluator=evaluators.get(group[0]), deadline=deadline)
+        except runner.TimeLimitError as e:
+            stopped = e
+            continue
         for c, st, (state, run_dir) in zip(group, statuses, results, strict=True):
             done.append(SweepRun(c.object.shape, c.object.size, c.run.seed, run_dir,
                                  "resumed" if st == "partial" else "new",
                                  float(state.best_fitness)))
+    if stopped is not None:
+        raise stopped
     return done
 
 
@@ -245,7 +263,8 @@ def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = D
               backend: str | None = None, config: str | Path | None = None,
               robustness_trials: int = 0, report: bool = True,
               progress: Callable[[str], None] = print, workers: int = 1,
-              engine: str = "local", ray_options: Any = None) -> SweepResult:
+              engine: str = "local", ray_options: Any = None,
+              deadline=None) -> SweepResult:
     """Evolves every (object, size, seed) into out_dir, then writes the report.
 
     Args:
@@ -263,6 +282,9 @@ def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = D
       engine: 'local' (this process, or `workers` processes of this host) or 'ray' (one Ray
         task per group of runs, on a local instance or a cluster: sweep_ray.run_ray, with
         `ray_options`, a sweep_ray.RayOptions; workers must be 1).
+      deadline: a runner.Deadline (`evolve_groups`; the local engine in one process only):
+        runs it leaves unfinished are checkpointed and runner.TimeLimitError raised, before any
+        robustness or report.
     """
     from .report import write_report
     from .scenarios import Evaluators, run_robustness
@@ -278,6 +300,8 @@ def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = D
     if engine == "ray" and workers > 1:
         raise ValueError(f"workers = {workers}: the ray engine runs one task per group of "
                          "runs (leave workers at 1)")
+    if deadline is not None and (engine != "local" or workers > 1):
+        raise ValueError("a time limit is for the local engine in one process (workers = 1)")
     out_dir = Path(out_dir)
     seeds = seed_list(seeds)
     overrides = DEFAULT_BUDGET if overrides is None else overrides
@@ -296,7 +320,7 @@ def run_sweep(objects: Sequence[str] = DEFAULT_OBJECTS, sizes: Sequence[str] = D
     evaluators = Evaluators(backend)
     try:
         if engine == "local" and workers == 1:
-            done = evolve_groups(cfgs, evaluators, progress)
+            done = evolve_groups(cfgs, evaluators, progress, deadline)
         if robustness_trials > 0:
             for r in done:
                 progress(f"[{r.size} {r.shape} seed {r.seed}] robustness, "

@@ -21,6 +21,7 @@ from cli_probe import PROBE
 
 from mjx_gripper.cli import main
 from mjx_gripper.reproduce import (
+    FAST_CONFIG,
     Homogeneity,
     ProfileError,
     common_overrides,
@@ -37,7 +38,7 @@ REPO = Path(__file__).resolve().parent.parent
 VARIANT = "strict=configs/default.toml:fitness.held_height=0.03"
 TINY = ["--objects", "sphere", "capsule", "--sizes", "medium", "--seeds", "2",
         "--population", "10", "--generations", "2", "--steps", "200",
-        "--set", "ga.elite_fraction=0.2", "--backend", "mujoco",
+        "--set", "ga.elite_fraction=0.2", "--backend", "mujoco", "--fast", "configs/fast.toml",
         "--profile", "default", "--profile", VARIANT]
 SECTIONS = ["## Headline", "## Profiles", "## Hands held in all / lifted in some / never lifted",
             "## Per object: share of its hands held in all samples",
@@ -170,7 +171,7 @@ def test_reproduce_runs_every_profile_and_writes_the_report(repro):
         assert len(read_csv(pdir / "hands.csv")) == 4
     record = json.loads((out / "strict" / "profile.json").read_text())
     assert record["overrides"] == {"fitness.held_height": "0.03"}
-    assert record["common_overrides"]["world.timestep"] == "0.0018"  # fast.toml's keys
+    assert record["common_overrides"]["world.timestep"] == "0.0018"  # --fast's keys
     text = (out / "report.md").read_text()
     pos = [text.index(s) for s in SECTIONS]
     assert pos == sorted(pos)  # every section, in order
@@ -310,7 +311,8 @@ def test_parse_profile_forms():
         with pytest.raises(ProfileError):
             parse_profile(bad)
     assert [p.name for p in parse_profiles(None)] == ["default", "thesis"]
-    fast = common_overrides()
+    assert common_overrides() == {"ga.population_size": 30, "ga.num_generations": 20}
+    fast = common_overrides(FAST_CONFIG)
     assert fast == {"world.timestep": 0.0018, "world.num_steps": 2000,
                     "controller.control_substeps": 5, "ga.population_size": 30,
                     "ga.num_generations": 20}
