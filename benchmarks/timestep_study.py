@@ -10,7 +10,8 @@ grasp's own chaos: the same worlds at the profile's timestep with the object nud
 sideways agree with the un-nudged ones in `nudge_agreement` of them; fast.toml keeps the
 outcomes as well as the simulator can when its agreement is within sampling noise of that. A
 profile whose model refuses fast.toml (`ode_slip`: MuJoCo's impedance cap, docs/physics.md) is
-recorded as refused, with its one line. Written to OUT.json with the MuJoCo version; benchmarks/NOTES.md quotes it.
+recorded as refused, with its one line. Written to OUT.json with the MuJoCo version;
+benchmarks/NOTES.md quotes it.
 """
 
 from __future__ import annotations

@@ -238,7 +238,7 @@ def _ode_slip_pairs(spec: mujoco.MjSpec, cfg: Config) -> None:
             f"world.timestep = {cfg.world.timestep:g}: under physics.contact_model = "
             f"\"ode_slip\" MuJoCo's impedance cap (d <= {mujoco.mjMAXIMP:g}) would make the "
             f"soft CFM {cfm:.3g}, not physics.soft_cfm = {cfg.physics.soft_cfm:g}; use the "
-            f"thesis's 0.0009 s (configs/fast.toml is for the default profile)")
+            f"thesis's 0.0009 s")
     d, impratio, solreffriction = slip_pair_params(weights, cfg, of_object)
     _, _, width, mid, power = cfg.physics.solimp
     for pair, di, ref in zip(spec.pairs, d, solreffriction, strict=True):
