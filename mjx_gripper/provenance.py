@@ -9,8 +9,9 @@ tests/test_provenance.py fails when a result claims to be current and is not, so
 change of the physics makes the next commit regenerate it or mark it stale with the reason.
 
 The physics digest hashes the source of the modules that decide an outcome (PHYSICS_MODULES:
-scene, model, episode, controller, fitness, ...) as Python's abstract syntax trees without
-docstrings, and the config files' values: an edited comment or docstring changes nothing, an
+scene, model, episode, controller, fitness, ...; and BACKEND_MODULES of the backends the result
+ran on) as Python's abstract syntax trees without docstrings and without what a `raise` says,
+and the config files' values: an edited comment, docstring or error message changes nothing, an
 edited number or line of code does.
 """
 
@@ -30,16 +31,23 @@ KEPT_RESULTS = ROOT / "docs" / "kept_results.toml"
 PHYSICS_MODULES = (
     "arrays.py", "config.py", "controller.py", "controller_genes.py", "episode.py",
     "evaluation.py", "evolve.py", "fitness.py", "genome.py", "grasp_tests.py", "judging.py",
-    "mjx_fixes.py", "model.py", "objects.py", "ode.py", "operators.py", "refine.py",
-    "samples.py", "scene.py", "self_contacts.py", "worlds.py", "backends/base.py",
-    "backends/jax_rollout.py", "backends/mjx.py", "backends/mujoco_c.py", "backends/warp.py",
+    "model.py", "objects.py", "ode.py", "operators.py", "refine.py", "samples.py", "scene.py",
+    "self_contacts.py", "worlds.py", "backends/base.py",
 )
+BACKEND_MODULES = {
+    "mujoco": ("backends/mujoco_c.py",),
+    "mjx": ("mjx_fixes.py", "backends/jax_rollout.py", "backends/mjx.py"),
+    "warp": ("mjx_fixes.py", "backends/jax_rollout.py", "backends/warp.py"),
+}
 PHYSICS_CONFIGS = ("default.toml", "thesis.toml", "fast.toml", "reference_hands.toml")
 PACKAGES = ("mujoco", "mujoco-mjx", "warp-lang", "jax")
 
 
 def _strip_docstrings(tree: ast.AST) -> ast.AST:
+    """The tree without docstrings and without the exceptions `raise` statements build."""
     for node in ast.walk(tree):
+        if isinstance(node, ast.Raise):
+            node.exc = node.cause = None
         body = getattr(node, "body", None)
         if (isinstance(body, list) and body and isinstance(body[0], ast.Expr)
                 and isinstance(body[0].value, ast.Constant)
@@ -48,11 +56,12 @@ def _strip_docstrings(tree: ast.AST) -> ast.AST:
     return tree
 
 
-def physics_digest() -> str:
-    """sha256 of the physics modules' code (no comments, no docstrings) and the configs'
-    values."""
+def physics_digest(backends=tuple(BACKEND_MODULES)) -> str:
+    """sha256 of the physics modules' code and those of `backends` (no comments, docstrings or
+    error messages) and the configs' values."""
     h = hashlib.sha256()
-    for name in PHYSICS_MODULES:
+    extra = sorted({m for b in backends for m in BACKEND_MODULES[b]})
+    for name in (*PHYSICS_MODULES, *extra):
         tree = _strip_docstrings(ast.parse((PACKAGE / name).read_text()))
         h.update(name.encode() + b"\0" + ast.dump(tree).encode() + b"\0")
     for name in PHYSICS_CONFIGS:
@@ -86,9 +95,10 @@ def pinned_versions() -> dict[str, str]:
     return {name: pins.get(name, "") for name in PACKAGES}
 
 
-def record_now(commit: str) -> dict[str, Any]:
-    """A kept result's record for a result made now at `commit`."""
-    return {"commit": commit, "versions": versions(), "physics_digest": physics_digest()}
+def record_now(commit: str, backends=tuple(BACKEND_MODULES)) -> dict[str, Any]:
+    """A kept result's record for a result made now at `commit` on `backends`."""
+    return {"commit": commit, "backends": list(backends), "versions": versions(),
+            "physics_digest": physics_digest(backends)}
 
 
 def stale_reasons(record: dict[str, Any]) -> list[str]:
@@ -99,7 +109,8 @@ def stale_reasons(record: dict[str, Any]) -> list[str]:
     for name in PACKAGES:
         if made.get(name, "") != pins[name]:
             reasons.append(f"{name} {made.get(name) or '?'} (pinned: {pins[name] or 'none'})")
-    if record.get("physics_digest") != physics_digest():
+    backends = record.get("backends", tuple(BACKEND_MODULES))
+    if record.get("physics_digest") != physics_digest(backends):
         reasons.append("the physics code or configs changed since (provenance.physics_digest)")
     return reasons
 
@@ -109,11 +120,13 @@ def kept_results(path: Path = KEPT_RESULTS) -> dict[str, dict[str, Any]]:
     return tomllib.loads(path.read_text())["result"]
 
 
-if __name__ == "__main__":  # python -m mjx_gripper.provenance COMMIT: a record made now
+if __name__ == "__main__":  # python -m mjx_gripper.provenance COMMIT [BACKEND ...]: a record
     import sys
 
-    rec = record_now(sys.argv[1] if len(sys.argv) > 1 else "")
+    rec = record_now(sys.argv[1] if len(sys.argv) > 1 else "",
+                     tuple(sys.argv[2:]) or tuple(BACKEND_MODULES))
     print(f'commit = "{rec["commit"]}"')
+    print("backends = [" + ", ".join(f'"{b}"' for b in rec["backends"]) + "]")
     print("versions = { " + ", ".join(f'{k} = "{v}"' for k, v in rec["versions"].items())
           + " }")
     print(f'physics_digest = "{rec["physics_digest"]}"')
