@@ -601,6 +601,24 @@ def run_configs(pdir: Path) -> dict[tuple[str, str, int], tuple[Config, str]]:
     return out
 
 
+MADE_WITH = ("mujoco", "mujoco-mjx", "warp-lang", "jax")  # the versions report.md states
+
+
+def made_with(pdirs: Sequence[Path]) -> tuple[list[str], dict[str, list[str]]]:
+    """(the commits, the versions of MADE_WITH) that the runs' meta.json record, each sorted
+    and unique: a run records the checkout's commit and versions when it started."""
+    commits, versions = set(), {k: set() for k in MADE_WITH}
+    for pdir in pdirs:
+        for rd in grid_run_dirs(pdir):
+            if not rd.meta_path.exists():
+                continue
+            meta = rd.read_meta()
+            commits.add(str(meta.get("git_sha") or "unknown")[:7])
+            for k in MADE_WITH:
+                versions[k].add(str((meta.get("versions") or {}).get(k) or "none"))
+    return sorted(commits), {k: sorted(v) for k, v in versions.items()}
+
+
 def profile_budgets(hands: Sequence[dict[str, Any]],
                     configs: dict[tuple[str, str, int], tuple[Config, str]]) -> dict[Budget, int]:
     """Budget -> number of hands judged with it."""
@@ -664,9 +682,11 @@ def _cells(blocks: dict[tuple[str, str], list[int]]) -> str:
 
 def comparison_markdown(out_dir: Path, profiles: Sequence[dict[str, Any]],
                         numbers: dict[str, Numbers], budgets: dict[str, dict[Budget, int]],
-                        settings: dict[str, dict[str, str]], seeds: dict[str, int]) -> str:
+                        settings: dict[str, dict[str, str]], seeds: dict[str, int],
+                        made: tuple[list[str], dict[str, list[str]]] = ([], {})) -> str:
     """OUT/report.md's text. `profiles`: profile.json records (name, config, overrides,
-    common_overrides); `seeds`: the most seeds of an object and size, per profile."""
+    common_overrides); `seeds`: the most seeds of an object and size, per profile; `made`:
+    `made_with`'s commits and versions."""
     from .report import _pct
     from .scenario_plots import SHAPE_NAMES
 
@@ -689,6 +709,11 @@ def comparison_markdown(out_dir: Path, profiles: Sequence[dict[str, Any]],
             for b, n in budgets[name].items():
                 lines.append(f"- `{name}`: {b.words()}; {seeds[name]} seed(s) per object and "
                              f"size ({n} hands)")
+    commits, versions = made
+    if commits or versions:
+        lines.append("- made with: " + ", ".join(f"{k} {'/'.join(v)}" for k, v in
+                                                 versions.items())
+                     + f"; the runs started at commit(s) {', '.join(commits) or 'unknown'}")
     most = max([*seeds.values(), 1])
     small = (any(b.smaller_than_thesis() for b in all_budgets)
              or any(s < THESIS_SEEDS for s in seeds.values()))
@@ -962,5 +987,6 @@ def write_comparison(out_dir: str | Path, profiles: Sequence[Profile]) -> Path:
         per_world = Counter((h["shape"], h["size"]) for h in hands)
         seeds[p.name] = max(per_world.values()) if per_world else 0
     text = comparison_markdown(out_dir, records, numbers, budgets,
-                               differing_settings(configs), seeds)
+                               differing_settings(configs), seeds,
+                               made_with([out_dir / p.name for p in profiles]))
     return atomic.write_text(out_dir / REPORT, text)

@@ -143,3 +143,24 @@ def test_ode_contacts_refuse_a_timestep_where_the_impedance_cap_binds():
     with pytest.raises(ConfigError, match=r"world\.timestep = 0\.0018: .* 1\.59e-05"):
         build_model(load_config("configs/thesis.toml", overrides=fast))
     build_model(load_config(overrides=fast))  # the default profile's contacts allow it
+
+
+@pytest.mark.slow
+def test_the_kept_reproductions_best_hands_pass_through_nothing():
+    """The evolved best hands of docs/reproduction (thesis profile, medium objects): none of
+    their blocks goes more than 2 mm into the palm or another finger in its training samples."""
+    from mjx_gripper.genome import stack
+    from mjx_gripper.provenance import ROOT
+    from mjx_gripper.samples import training_samples
+    from mjx_gripper.scenarios import load_run
+    from mjx_gripper.worlds import layout
+
+    for shape in ("sphere", "capsule", "box", "cylinder"):
+        for seed in range(3):
+            cfg, genome, _ = load_run(ROOT / "docs/reproduction/thesis" / f"{shape}-medium"
+                                      / f"seed-{seed}")
+            cfg = cfg.with_overrides({"run.num_threads": 2})
+            worlds = layout(stack([genome]), training_samples(cfg), cfg)
+            pen = deepest(cfg, worlds)
+            for kind in ("palm", "finger"):
+                assert pen[kind].max() <= PENETRATION_LIMIT, (shape, seed, kind, pen[kind])

@@ -160,7 +160,10 @@ def test_creep_on_mjx_matches_mujoco_c():
     import jax
     from mujoco import mjx
 
-    cfg = thesis_cfg()
+    # without the hand's own pairs: the empty hand's parked blocks carry a -1 m margin on their
+    # pairs with the palm's mesh, which mjx.put_model refuses for box-mesh pairs (the MJX
+    # backend applies a genome in JAX, past put_model); the creep is the object's alone
+    cfg = thesis_cfg().with_overrides({"physics.self_contacts": False})
     m, idx = empty_hand_model(cfg)
     force, steps = 0.05, 600
     v_c, _ = sliding_speed(cfg, force, steps)
