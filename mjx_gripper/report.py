@@ -177,6 +177,18 @@ def judge_runs(runs: Sequence[Run], evaluators: Evaluators) -> list[dict[str, An
     return rows  # type: ignore[return-value]
 
 
+def held_by_world(runs: Sequence[Run], hands: Sequence[dict[str, Any]],
+                  fields: Sequence[str]) -> dict[Config, list[int]]:
+    """The hands held in all their training samples, by object world (indices into `runs`),
+    with `fields` of every hand row set empty first (a test of the held hands fills them)."""
+    by_world: dict[Config, list[int]] = {}
+    for i, (r, h) in enumerate(zip(runs, hands, strict=True)):
+        h.update(dict.fromkeys(fields, ""))
+        if h["category"] == ALL:
+            by_world.setdefault(world_key(r.cfg), []).append(i)
+    return by_world
+
+
 def robust_runs(runs: Sequence[Run], hands: Sequence[dict[str, Any]], evaluators: Evaluators,
                 progress: Callable[[str], None] = print) -> int:
     """Whether each hand held in all its training samples also holds under the thesis's trial
@@ -185,13 +197,8 @@ def robust_runs(runs: Sequence[Run], hands: Sequence[dict[str, Any]], evaluators
     at least ROBUST_NEED of them, a hand where every sample is. Fills `robust` (bool) and
     `robust_share` (the share of its noisy trials held) in place, empty for other hands; one
     batched evaluation per object world. Returns the number of worlds simulated."""
-    by_world: dict[Config, list[int]] = {}
-    for i, (r, h) in enumerate(zip(runs, hands, strict=True)):
-        h.update(dict.fromkeys(ROBUST_FIELDS, ""))
-        if h["category"] == ALL:
-            by_world.setdefault(world_key(r.cfg), []).append(i)
     total = 0
-    for world, members in by_world.items():
+    for world, members in held_by_world(runs, hands, ROBUST_FIELDS).items():
         start = time.perf_counter()
         base = training_samples(world)
         s, k = base.num_samples, ROBUST_REPLICAS
@@ -225,13 +232,8 @@ def pull_runs(runs: Sequence[Run], hands: Sequence[dict[str, Any]], evaluators: 
     """The pull test of every hand held in all its training samples (module doc), one batched
     evaluation per object world: fills each hand row's PULL_FIELDS in place (empty for hands
     not held in all samples). Returns the number of worlds simulated."""
-    by_world: dict[Config, list[int]] = {}
-    for i, (r, h) in enumerate(zip(runs, hands, strict=True)):
-        h.update(dict.fromkeys(PULL_FIELDS, ""))
-        if h["category"] == ALL:
-            by_world.setdefault(world_key(r.cfg), []).append(i)
     total = 0
-    for world, members in by_world.items():
+    for world, members in held_by_world(runs, hands, PULL_FIELDS).items():
         start = time.perf_counter()
         levels = pull_levels(world)
         base = training_samples(world)

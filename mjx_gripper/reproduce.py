@@ -680,6 +680,15 @@ def _cells(blocks: dict[tuple[str, str], list[int]]) -> str:
                      for shape in SHAPES if any((shape, z) in blocks for z in SIZES))
 
 
+def per_object_rows(numbers: dict[str, Numbers], names: Sequence[str], field: str) -> list[str]:
+    """One table row per object (the thesis's order): each profile's `Numbers.<field>` cell."""
+    from .scenario_plots import SHAPE_NAMES
+
+    return [f"| {SHAPE_NAMES[shape]} | "
+            + " | ".join(_cell(getattr(numbers[n], field).get(shape)) for n in names) + " |"
+            for shape in THESIS_ORDER]
+
+
 def comparison_markdown(out_dir: Path, profiles: Sequence[dict[str, Any]],
                         numbers: dict[str, Numbers], budgets: dict[str, dict[Budget, int]],
                         settings: dict[str, dict[str, str]], seeds: dict[str, int],
@@ -687,7 +696,7 @@ def comparison_markdown(out_dir: Path, profiles: Sequence[dict[str, Any]],
     """OUT/report.md's text. `profiles`: profile.json records (name, config, overrides,
     common_overrides); `seeds`: the most seeds of an object and size, per profile; `made`:
     `made_with`'s commits and versions."""
-    from .report import _pct
+    from .report import ROBUST_NEED, ROBUST_REPLICAS, _pct
     from .scenario_plots import SHAPE_NAMES
 
     names = [p["name"] for p in profiles]
@@ -778,20 +787,15 @@ def comparison_markdown(out_dir: Path, profiles: Sequence[dict[str, Any]],
                      + " | ".join(_cell(numbers[n].object_all.get(shape)) for n in names)
                      + " |")
     lines += ["", "Of those, held and robust (ours): every training sample also held in at least "
-              "8 of 10 trials with the thesis's noise (1 deg, 1 mm; report.py's robust_runs):",
+              f"{ROBUST_NEED} of {ROBUST_REPLICAS} trials with the thesis's noise (1 deg, 1 mm; "
+              "report.py's robust_runs):",
               "", "| object " + head, "|---|" + sep]
-    for shape in THESIS_ORDER:
-        lines.append(f"| {SHAPE_NAMES[shape]} | "
-                     + " | ".join(_cell(numbers[n].object_robust.get(shape)) for n in names)
-                     + " |")
+    lines += per_object_rows(numbers, names, "object_robust")
     lines += ["", "Riding samples (ours): 'held' with the object's centre not below the palm's "
               "underside, or touched by no block at the end; no credit (docs/physics.md, "
               "\"The hand's own collisions\"). Share of each object's training samples:", "",
               "| object " + head, "|---|" + sep]
-    for shape in THESIS_ORDER:
-        lines.append(f"| {SHAPE_NAMES[shape]} | "
-                     + " | ".join(_cell(numbers[n].object_riding.get(shape)) for n in names)
-                     + " |")
+    lines += per_object_rows(numbers, names, "object_riding")
     lines += ["", "The thesis's order, spheres > capsules > rectangles > cylinders:"]
     for n in names:
         verdict, chain = ordering_verdict({s: _rate(f) for s, f in
