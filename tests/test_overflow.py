@@ -182,3 +182,27 @@ def test_warp_iteration_cap_on_most_steps_is_an_overflow():
     out = WarpBackend(cfg).simulate(reference_worlds(cfg, NAMES))
     assert out.overflow[0] and out.unstable[0]
     assert out.fitness[0] == cfg.fitness.unstable_fitness
+
+
+def test_mjx_contact_cap_overflows_a_world_whose_kept_contacts_all_penetrate():
+    """backends/mjx.py keeps the MAX_CONTACTS deepest contacts a step: when every kept one
+    penetrates, one may have been dropped, and the step reports an overflow; one fewer does
+    not. The model of a hand with its own pairs has the cap, one without them none."""
+    from types import SimpleNamespace
+
+    import jax.numpy as jnp
+
+    from mjx_gripper.backends.mjx import MAX_CONTACTS, capped_model, contact_cap_flags
+    from mjx_gripper.config import load_config
+
+    def data(penetrating):
+        dist = jnp.where(jnp.arange(MAX_CONTACTS) < penetrating, -1e-4, 1e-3)
+        return SimpleNamespace(_impl=SimpleNamespace(contact=SimpleNamespace(dist=dist)))
+
+    assert bool(contact_cap_flags(data(MAX_CONTACTS))[1])
+    assert not bool(contact_cap_flags(data(MAX_CONTACTS - 1))[1])
+    assert not bool(contact_cap_flags(data(MAX_CONTACTS))[2])  # no iteration count
+    numeric = lambda m: [m.numeric(i).name for i in range(m.nnumeric)]  # noqa: E731
+    assert "max_contact_points" in numeric(capped_model(load_config())[0])
+    off = load_config(overrides={"physics.self_contacts": False})
+    assert "max_contact_points" not in numeric(capped_model(off)[0])
