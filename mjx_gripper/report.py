@@ -196,7 +196,8 @@ def robust_runs(runs: Sequence[Run], hands: Sequence[dict[str, Any]], evaluators
     training sample, drawn per seed from ROBUST_STREAM; a sample is robust where it is held in
     at least ROBUST_NEED of them, a hand where every sample is. Fills `robust` (bool) and
     `robust_share` (the share of its noisy trials held) in place, empty for other hands; one
-    batched evaluation per object world. Returns the number of worlds simulated."""
+    evaluation per held hand (each seed draws its own noise). Returns the number of worlds
+    simulated."""
     total = 0
     for world, members in held_by_world(runs, hands, ROBUST_FIELDS).items():
         start = time.perf_counter()
